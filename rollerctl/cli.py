@@ -1,0 +1,43 @@
+"""The ``rollerctl`` command: one subcommand per module, imported only when it runs."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# name -> (module exposing ``main(argv) -> int``, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("rollerctl.demo", "headless demo: sim + controller + scripted manipulation"),
+    "sim": ("sim.process", "headless PyBullet simulator of the hand (stands in for the bridge)"),
+    "controller": ("services.controller", "the per-tick QP controller service"),
+    "bridge": ("services.bridge", "hardware bridge: Dynamixel bus + roller/pivot microcontroller"),
+    "twist": ("rollerctl.commands.twist", "publish a desired object twist for a duration"),
+    "mode": ("rollerctl.commands.mode", "switch the manipulation configuration (Table II)"),
+    "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
+    "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
+    "bench": ("rollerctl.bench", "controller tick benchmark against qpsolvers and pink"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: rollerctl COMMAND [options]   (rollerctl COMMAND --help for each)", ""]
+    lines += [f"  {name:<11} {text}" for name, (_, text) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Dispatch ``rollerctl COMMAND ...`` to ``COMMAND``'s module."""
+    args = sys.argv[1:] if argv is None else argv
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    name, rest = args[0], args[1:]
+    if name not in COMMANDS:
+        print(f"rollerctl: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

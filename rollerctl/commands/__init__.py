@@ -1,0 +1,1 @@
+"""Small CLI commands that talk to a running system over Zenoh."""

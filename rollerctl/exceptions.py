@@ -1,0 +1,54 @@
+"""One exception base class; subclasses carry the data a caller needs to act on."""
+
+from __future__ import annotations
+
+
+class RollerctlError(Exception):
+    """Base class of every error rollerctl raises on purpose."""
+
+
+class MissingOptionalDependency(RollerctlError):
+    """An optional heavy dependency is not installed; the message says how to install it."""
+
+
+class ContactError(RollerctlError):
+    """A contact could not be computed or solved (no solution, degenerate geometry)."""
+
+
+class NoContactSolution(ContactError):
+    """The joint angles that put a roller on the object could not be found."""
+
+    def __init__(self, finger: int, residual: float, detail: str = "") -> None:
+        self.finger = finger
+        self.residual = residual
+        super().__init__(
+            f"finger {finger}: no joint angles put the roller on the object "
+            f"(residual {residual:.3g} m){': ' + detail if detail else ''}"
+        )
+
+
+class UnknownConfiguration(RollerctlError):
+    """A configuration name that is not one of Table II's."""
+
+    def __init__(self, name: str, known: tuple[str, ...]) -> None:
+        self.name = name
+        self.known = known
+        super().__init__(f"unknown configuration {name!r}; expected one of {', '.join(known)}")
+
+
+class SolverError(RollerctlError):
+    """The per-tick QP failed; ``status`` is the solver's own status string."""
+
+    def __init__(self, status: str, iterations: int = 0) -> None:
+        self.status = status
+        self.iterations = iterations
+        super().__init__(f"QP solve failed: {status} after {iterations} iterations")
+
+
+class ValidationError(RollerctlError):
+    """A wire payload did not parse or validate; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"{reason}: {detail}" if detail else reason)

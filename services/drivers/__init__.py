@@ -1,0 +1,1 @@
+"""Hardware drivers behind one joint-command / joint-state interface."""

@@ -1,0 +1,1 @@
+"""Headless PyBullet stand-in for the hardware bridge: same keys, same payloads."""
