@@ -15,9 +15,11 @@ Why these numbers (the paper gives none; the reasoning is in ``docs/kinematics.m
   a + c and a - c, and Eq. 9 would not hold for both). The parallelogram is a remote
   centre of motion: the roller pivots about its own centre, which lies on the pivot axis.
 - ``r = 12.5 mm``: a 25 mm roller houses a 12 mm micro metal gearmotor.
-- ``d1 = d2 = 60 mm``, ``a = 90 mm``, ``b = 12 mm``: with the nominal 60 mm ball, the ball
-  centre lies on both pivot axes at a proximal angle of a few degrees, so that the PPx
-  transition (roller spinning about the contact normal) exists near the nominal grasp.
+- ``d1 = d2 = b + r + R = 55 mm`` (``a = 90 mm``, ``b = 12.5 mm``, nominal ball R = 30 mm):
+  at proximal angle 0 the two pivot axes are one horizontal line through the ball centre, so
+  PPx turns each roller about its contact normal and the ball about X_G with no coupling
+  (Table II marks PPx R_X pure); with the pivot axes tilted the same motion couples a T_Y of
+  R·sin(theta_A) per unit R_X.
 - ``d3 = 100 mm``: finger 3 closes on a ball held by fingers 1 and 2 with its proximal joint
   near the same nominal angle.
 """
@@ -84,9 +86,9 @@ class LinkInertia:
 class HandParams:
     """Dimensions of the hand (Table III symbols), in metres."""
 
-    d: dict[int, float] = field(default_factory=lambda: {1: 0.060, 2: 0.060, 3: 0.100})
+    d: dict[int, float] = field(default_factory=lambda: {1: 0.055, 2: 0.055, 3: 0.100})
     a: float = 0.090  # [m] proximal axis → pivot axis, along Z_A
-    b: float = 0.012  # [m] pivot → roller centre, along X_B
+    b: float = 0.0125  # [m] pivot → roller centre, along X_B
     c: float = 0.0  # [m] pivot → roller centre, along Y_B (see module docstring)
     roller_radius: float = 0.0125  # r [m]
     roller_length: float = 0.040  # [m] along Z_C

@@ -107,16 +107,16 @@ def generate(params: HandParams = HAND) -> str:
         )
         rm = p.roller_mass_kg
         parts.append(
-            f"""  <link name="roller_{i}">
+            f"""  <link name="link_C{i}">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="{_f(rm)}"/>{_cylinder_inertia(rm, p.roller_radius, p.roller_length)}</inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="{_f(p.roller_radius)}" length="{_f(p.roller_length)}"/></geometry>
-      <material name="roller_{i}_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
+      <material name="link_C{i}_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
     <visual><origin xyz="{_f(p.roller_radius * 0.7)} 0 0" rpy="0 0 0"/><geometry><box size="{_f(p.roller_radius * 0.6)} 0.003 {_f(p.roller_length * 1.02)}"/></geometry>
-      <material name="roller_{i}_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
+      <material name="link_C{i}_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="{_f(p.roller_radius)}" length="{_f(p.roller_length)}"/></geometry></collision>
   </link>
   <joint name="{joint_name("roller", i)}" type="continuous">
-    <parent link="link_B{i}"/><child link="roller_{i}"/>
+    <parent link="link_B{i}"/><child link="link_C{i}"/>
     <origin xyz="{_f(p.b)} {_f(p.c)} 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit velocity="{_f(ROLLER.velocity_rad_s)}" effort="{_f(ROLLER.effort)}"/>

@@ -15,14 +15,14 @@
   </link>
   <joint name="proximal_1" type="revolute">
     <parent link="palm"/><child link="link_A1"/>
-    <origin xyz="-0.06 0 0" rpy="0 0 0"/>
+    <origin xyz="-0.055 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-0.523598776" upper="1.04719755" velocity="4.81710874" effort="4.1"/>
     <dynamics damping="0.05" friction="0.0"/>
   </joint>
   <link name="link_B1">
-    <inertial><origin xyz="0.006 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
-    <visual><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
+    <inertial><origin xyz="0.00625 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
+    <visual><origin xyz="0.00625 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
       <material name="link_B1_mat"><color rgba="0.3 0.45 0.8 1"/></material></visual>
   </link>
   <joint name="pivot_1" type="revolute">
@@ -32,17 +32,17 @@
     <limit lower="0" upper="1.57079633" velocity="9.51997774" effort="0.4903325"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
-  <link name="roller_1">
+  <link name="link_C1">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.015"/><inertia ixx="2.5859375e-06" ixy="0" ixz="0" iyy="2.5859375e-06" iyz="0" izz="1.171875e-06"/></inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry>
-      <material name="roller_1_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
+      <material name="link_C1_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
     <visual><origin xyz="0.00875 0 0" rpy="0 0 0"/><geometry><box size="0.0075 0.003 0.0408"/></geometry>
-      <material name="roller_1_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
+      <material name="link_C1_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry></collision>
   </link>
   <joint name="roller_1" type="continuous">
-    <parent link="link_B1"/><child link="roller_1"/>
-    <origin xyz="0.012 0 0" rpy="0 0 0"/>
+    <parent link="link_B1"/><child link="link_C1"/>
+    <origin xyz="0.0125 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit velocity="10" effort="0.2157463"/>
     <dynamics damping="0.001" friction="0.0"/>
@@ -54,14 +54,14 @@
   </link>
   <joint name="proximal_2" type="revolute">
     <parent link="palm"/><child link="link_A2"/>
-    <origin xyz="0.06 0 0" rpy="0 0 3.14159265"/>
+    <origin xyz="0.055 0 0" rpy="0 0 3.14159265"/>
     <axis xyz="0 1 0"/>
     <limit lower="-0.523598776" upper="1.04719755" velocity="4.81710874" effort="4.1"/>
     <dynamics damping="0.05" friction="0.0"/>
   </joint>
   <link name="link_B2">
-    <inertial><origin xyz="0.006 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
-    <visual><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
+    <inertial><origin xyz="0.00625 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
+    <visual><origin xyz="0.00625 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
       <material name="link_B2_mat"><color rgba="0.3 0.45 0.8 1"/></material></visual>
   </link>
   <joint name="pivot_2" type="revolute">
@@ -71,17 +71,17 @@
     <limit lower="-1.57079633" upper="0" velocity="9.51997774" effort="0.4903325"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
-  <link name="roller_2">
+  <link name="link_C2">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.015"/><inertia ixx="2.5859375e-06" ixy="0" ixz="0" iyy="2.5859375e-06" iyz="0" izz="1.171875e-06"/></inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry>
-      <material name="roller_2_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
+      <material name="link_C2_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
     <visual><origin xyz="0.00875 0 0" rpy="0 0 0"/><geometry><box size="0.0075 0.003 0.0408"/></geometry>
-      <material name="roller_2_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
+      <material name="link_C2_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry></collision>
   </link>
   <joint name="roller_2" type="continuous">
-    <parent link="link_B2"/><child link="roller_2"/>
-    <origin xyz="0.012 0 0" rpy="0 0 0"/>
+    <parent link="link_B2"/><child link="link_C2"/>
+    <origin xyz="0.0125 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit velocity="10" effort="0.2157463"/>
     <dynamics damping="0.001" friction="0.0"/>
@@ -99,8 +99,8 @@
     <dynamics damping="0.05" friction="0.0"/>
   </joint>
   <link name="link_B3">
-    <inertial><origin xyz="0.006 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
-    <visual><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
+    <inertial><origin xyz="0.00625 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
+    <visual><origin xyz="0.00625 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
       <material name="link_B3_mat"><color rgba="0.3 0.45 0.8 1"/></material></visual>
   </link>
   <joint name="pivot_3" type="revolute">
@@ -110,17 +110,17 @@
     <limit lower="0" upper="1.57079633" velocity="9.51997774" effort="0.4903325"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
-  <link name="roller_3">
+  <link name="link_C3">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.015"/><inertia ixx="2.5859375e-06" ixy="0" ixz="0" iyy="2.5859375e-06" iyz="0" izz="1.171875e-06"/></inertial>
     <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry>
-      <material name="roller_3_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
+      <material name="link_C3_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
     <visual><origin xyz="0.00875 0 0" rpy="0 0 0"/><geometry><box size="0.0075 0.003 0.0408"/></geometry>
-      <material name="roller_3_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
+      <material name="link_C3_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
     <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry></collision>
   </link>
   <joint name="roller_3" type="continuous">
-    <parent link="link_B3"/><child link="roller_3"/>
-    <origin xyz="0.012 0 0" rpy="0 0 0"/>
+    <parent link="link_B3"/><child link="link_C3"/>
+    <origin xyz="0.0125 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit velocity="10" effort="0.2157463"/>
     <dynamics damping="0.001" friction="0.0"/>
