@@ -1,0 +1,387 @@
+"""Typed wire messages of the protocol table in ``DESIGN.md``, and their validation.
+
+Every payload on the wire is a JSON object (UTF-8). One :mod:`msgspec` struct per payload:
+
+===================  =============================================  ==========================
+struct               keys                                           fields
+===================  =============================================  ==========================
+:class:`Twist`       ``cmd/twist``                                  ``linear[3]`` [m/s],
+                                                                    ``angular[3]`` [rad/s],
+                                                                    ``stamp`` [s]
+:class:`ModeCommand` ``cmd/mode``                                   ``mode`` in :data:`MODES`
+:class:`JointCommand` ``cmd/joints``                                ``name[]``, ``position[]``
+:class:`JointState`  ``state/joints``                               [rad], ``velocity[]``
+                                                                    [rad/s], ``effort[]``,
+                                                                    ``stamp``
+:class:`ObjectState` ``state/object``, ``sim/object``,              ``position[3]`` [m],
+                     ``state/object_measured``                      ``orientation[4]`` xyzw,
+                                                                    ``linear[3]``,
+                                                                    ``angular[3]``,
+                                                                    ``source``, ``stamp``
+:class:`Status`      ``status/{component}``                         ``component``, ``state`` in
+                                                                    :data:`STATES`,
+                                                                    ``detail``, ``counters``,
+                                                                    ``stamp``
+===================  =============================================  ==========================
+
+Public API:
+
+- ``encode(msg) -> bytes``: JSON UTF-8.
+- ``decode(MsgType, payload) -> MsgType``: parse and validate; raises
+  :class:`rollerctl.exceptions.ValidationError` whose ``reason`` is one of :data:`REASONS`
+  (a short, stable counter key) and ``detail`` a human-readable explanation.
+- Constructing a message in code validates it too (``__post_init__``): ``Twist(linear=[nan,
+  0, 0], ...)`` raises the same ``ValidationError``. ``stamp`` defaults to ``time.time()``
+  when omitted (in code and on the wire).
+- :class:`RejectCounter`: thread-safe count of rejected payloads per reason, logging at most
+  one line per reason per ``log_interval_s`` with the running count. Every service uses one.
+- Bounds as module constants (``MAX_LINEAR_M_S`` ...). Magnitude bounds on the wire only
+  reject absurd values; the joint limits of :mod:`rollerctl.params` are enforced (clamped)
+  by whoever moves a motor, not here.
+
+Unknown extra fields are ignored (forward compatibility); missing required fields, wrong
+types, wrong lengths, NaN/Inf, absurd magnitudes, unknown modes and joints are rejected.
+Joint messages may carry any subset of :data:`rollerctl.params.JOINT_NAMES`, in any order,
+without duplicates; ``name``, ``position``, ``velocity`` and ``effort`` have equal lengths.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Sequence
+from typing import Any, TypeVar
+
+import msgspec
+
+from rollerctl.exceptions import ValidationError
+from rollerctl.params import JOINT_NAMES, limits_of
+
+# Manipulation configurations of the paper's Table II (x = finger not used).
+MODES: tuple[str, ...] = ("HHx", "VVx", "PPx", "VVH", "VVV", "HHH")
+# Component health states carried by Status.
+STATES: tuple[str, ...] = ("ok", "degraded", "fault")
+# Object-state sources with a fixed meaning; any other non-empty name is a sensor.
+SOURCES: tuple[str, ...] = ("odometry", "feedback", "sim")
+
+# Every reason key ``decode`` can produce (stable: services use them as counter names).
+REASONS: tuple[str, ...] = (
+    "too_large",  # payload longer than MAX_PAYLOAD_BYTES
+    "malformed_json",  # not UTF-8 JSON at all
+    "schema",  # not an object, missing field, wrong type
+    "wrong_length",  # vector of the wrong size, joint lists of unequal length
+    "non_finite",  # NaN or +-Inf
+    "out_of_range",  # absurd magnitude
+    "unknown_mode",  # mode not in MODES
+    "unknown_joint",  # joint name not in JOINT_NAMES
+    "duplicate_joint",  # the same joint twice in one message
+    "not_unit_quaternion",  # |q| differs from 1 by more than QUATERNION_NORM_TOLERANCE
+    "unknown_state",  # status state not in STATES
+    "bad_name",  # empty/too long/wildcard component or source name
+)
+
+MAX_PAYLOAD_BYTES = 65536
+MAX_LINEAR_M_S = 0.5  # [m/s] norm of a commanded object linear velocity
+MAX_ANGULAR_RAD_S = 20.0  # [rad/s] norm of a commanded object angular velocity
+MAX_OBJECT_POSITION_M = 10.0  # [m] per component, object position in G
+MAX_OBJECT_LINEAR_M_S = 10.0  # [m/s] norm, estimated/measured object velocity
+MAX_OBJECT_ANGULAR_RAD_S = 200.0  # [rad/s] norm, estimated/measured object angular velocity
+QUATERNION_NORM_TOLERANCE = 1e-3  # [-] allowed | |q| - 1 |
+MAX_JOINT_POSITION_RAD = 2.0 * math.pi  # [rad] |q| of a bounded (non-continuous) joint
+MAX_CONTINUOUS_POSITION_RAD = 1e7  # [rad] |q| of a continuous joint (roller odometry)
+MAX_JOINT_VELOCITY_RAD_S = 100.0  # [rad/s] |q̇| of any joint
+MAX_JOINT_EFFORT = 100.0  # [N·m] |effort| of any joint
+MAX_NAME_LENGTH = 64  # characters of a component or source name
+_FORBIDDEN_NAME_CHARS = frozenset("/*$#?@ \t\r\n")
+_CONTINUOUS = frozenset(n for n in JOINT_NAMES if limits_of(n).continuous)
+
+M = TypeVar("M", bound=msgspec.Struct)
+
+
+def _finite(field: str, values: Sequence[float]) -> None:
+    for v in values:
+        if not math.isfinite(v):
+            raise ValidationError("non_finite", f"{field} contains {v!r}")
+
+
+def _vector(field: str, values: Sequence[float], length: int) -> None:
+    if len(values) != length:
+        raise ValidationError(
+            "wrong_length", f"{field} has {len(values)} values, expected {length}"
+        )
+    _finite(field, values)
+
+
+def _norm_at_most(field: str, values: Sequence[float], bound: float, unit: str) -> None:
+    norm = math.sqrt(sum(v * v for v in values))
+    if norm > bound:
+        raise ValidationError("out_of_range", f"|{field}| = {norm:.4g} {unit} > {bound:g} {unit}")
+
+
+def _stamp(stamp: float) -> None:
+    if not math.isfinite(stamp):
+        raise ValidationError("non_finite", f"stamp is {stamp!r}")
+
+
+def _name(field: str, name: str) -> None:
+    if not name or len(name) > MAX_NAME_LENGTH or _FORBIDDEN_NAME_CHARS.intersection(name):
+        raise ValidationError(
+            "bad_name", f"{field} {name!r}: 1-{MAX_NAME_LENGTH} chars, no '/', wildcards, spaces"
+        )
+
+
+class Twist(msgspec.Struct, kw_only=True):
+    """Desired object twist at the object's centre, in the palm frame G (``cmd/twist``)."""
+
+    linear: list[float]  # [m/s] vx, vy, vz
+    angular: list[float]  # [rad/s] wx, wy, wz
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        _vector("linear", self.linear, 3)
+        _vector("angular", self.angular, 3)
+        _stamp(self.stamp)
+        _norm_at_most("linear", self.linear, MAX_LINEAR_M_S, "m/s")
+        _norm_at_most("angular", self.angular, MAX_ANGULAR_RAD_S, "rad/s")
+
+    @classmethod
+    def zero(cls) -> Twist:
+        """The zero twist (stop), stamped now."""
+        return cls(linear=[0.0, 0.0, 0.0], angular=[0.0, 0.0, 0.0])
+
+
+class ModeCommand(msgspec.Struct, kw_only=True):
+    """Switch to a manipulation configuration of Table II (``cmd/mode``)."""
+
+    mode: str
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValidationError("unknown_mode", f"{self.mode!r} is not one of {', '.join(MODES)}")
+
+
+class _Joints(msgspec.Struct, kw_only=True):
+    name: list[str]
+    position: list[float]  # [rad]
+    velocity: list[float]  # [rad/s]
+    effort: list[float]  # [N·m]
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        n = len(self.name)
+        for field in ("position", "velocity", "effort"):
+            values = getattr(self, field)
+            if len(values) != n:
+                raise ValidationError(
+                    "wrong_length", f"{field} has {len(values)} values for {n} names"
+                )
+            _finite(field, values)
+        _stamp(self.stamp)
+        seen: set[str] = set()
+        for name, q, qd, tau in zip(
+            self.name, self.position, self.velocity, self.effort, strict=True
+        ):
+            if name not in JOINT_NAMES:
+                raise ValidationError(
+                    "unknown_joint", f"{name!r} is not one of {', '.join(JOINT_NAMES)}"
+                )
+            if name in seen:
+                raise ValidationError("duplicate_joint", f"{name!r} appears twice")
+            seen.add(name)
+            q_max = MAX_CONTINUOUS_POSITION_RAD if name in _CONTINUOUS else MAX_JOINT_POSITION_RAD
+            if abs(q) > q_max:
+                raise ValidationError("out_of_range", f"{name} position {q:.4g} rad")
+            if abs(qd) > MAX_JOINT_VELOCITY_RAD_S:
+                raise ValidationError("out_of_range", f"{name} velocity {qd:.4g} rad/s")
+            if abs(tau) > MAX_JOINT_EFFORT:
+                raise ValidationError("out_of_range", f"{name} effort {tau:.4g}")
+
+    def as_dict(self) -> dict[str, tuple[float, float, float]]:
+        """Map joint name to ``(position, velocity, effort)``."""
+        return {
+            n: (q, qd, tau)
+            for n, q, qd, tau in zip(
+                self.name, self.position, self.velocity, self.effort, strict=True
+            )
+        }
+
+
+class JointCommand(_Joints, kw_only=True):
+    """Joint targets from the controller to the bridge/sim (``cmd/joints``).
+
+    Proximal joints: position target [rad] (effort = current/force limit); pivots: position
+    [rad]; rollers: velocity [rad/s]. A subset of the joints is allowed.
+    """
+
+
+class JointState(_Joints, kw_only=True):
+    """Measured joint state from the bridge/sim (``state/joints``)."""
+
+
+class ObjectState(msgspec.Struct, kw_only=True):
+    """Object pose and twist in the palm frame G (``state/object``, ``sim/object``, ...)."""
+
+    position: list[float]  # [m] x, y, z of the object's centre
+    orientation: list[float]  # [-] unit quaternion qx, qy, qz, qw
+    linear: list[float]  # [m/s]
+    angular: list[float]  # [rad/s]
+    source: str  # "odometry" | "feedback" | "sim" | a sensor name
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        _vector("position", self.position, 3)
+        _vector("orientation", self.orientation, 4)
+        _vector("linear", self.linear, 3)
+        _vector("angular", self.angular, 3)
+        _stamp(self.stamp)
+        _name("source", self.source)
+        if any(abs(x) > MAX_OBJECT_POSITION_M for x in self.position):
+            raise ValidationError("out_of_range", f"position {self.position} m")
+        norm = math.sqrt(sum(q * q for q in self.orientation))
+        if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+            raise ValidationError("not_unit_quaternion", f"|orientation| = {norm:.6g}")
+        _norm_at_most("linear", self.linear, MAX_OBJECT_LINEAR_M_S, "m/s")
+        _norm_at_most("angular", self.angular, MAX_OBJECT_ANGULAR_RAD_S, "rad/s")
+
+
+class Status(msgspec.Struct, kw_only=True):
+    """Health of one component (``status/{component}``, ~2 Hz)."""
+
+    component: str
+    state: str  # "ok" | "degraded" | "fault"
+    detail: str = ""
+    counters: dict[str, float] = msgspec.field(default_factory=dict)
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        _name("component", self.component)
+        if self.state not in STATES:
+            raise ValidationError(
+                "unknown_state", f"{self.state!r} is not one of {', '.join(STATES)}"
+            )
+        _stamp(self.stamp)
+        _finite("counters", list(self.counters.values()))
+
+
+_ENCODER = msgspec.json.Encoder()
+_DECODERS: dict[type, msgspec.json.Decoder[Any]] = {}
+
+
+def encode(msg: msgspec.Struct) -> bytes:
+    """Serialise a message to its wire form (JSON, UTF-8)."""
+    return _ENCODER.encode(msg)
+
+
+def _reason_of(error: msgspec.ValidationError) -> str:
+    text = str(error)
+    if "out of range" in text:
+        return "out_of_range"
+    if "length" in text:
+        return "wrong_length"
+    return "schema"
+
+
+def decode(msg_type: type[M], payload: bytes | bytearray | memoryview | str) -> M:
+    """Parse and validate one wire payload.
+
+    Args:
+        msg_type: The expected message struct, e.g. :class:`Twist`.
+        payload: The raw payload (JSON, UTF-8).
+
+    Returns:
+        The validated message.
+
+    Raises:
+        ValidationError: ``reason`` is one of :data:`REASONS`.
+    """
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise ValidationError("too_large", f"{len(payload)} bytes > {MAX_PAYLOAD_BYTES}")
+    decoder = _DECODERS.get(msg_type)
+    if decoder is None:
+        decoder = _DECODERS[msg_type] = msgspec.json.Decoder(msg_type)
+    try:
+        return decoder.decode(payload)
+    except msgspec.ValidationError as error:
+        raise ValidationError(_reason_of(error), str(error)) from None
+    except msgspec.DecodeError as error:
+        # Strict JSON has no NaN/Infinity; Python's json module writes them. Re-parse
+        # leniently so that such payloads are reported as non_finite, not malformed.
+        try:
+            obj = json.loads(bytes(payload) if not isinstance(payload, str) else payload)
+        except (ValueError, UnicodeDecodeError):
+            raise ValidationError("malformed_json", str(error)) from None
+    try:
+        return msgspec.convert(obj, msg_type)
+    except msgspec.ValidationError as error:
+        raise ValidationError(_reason_of(error), str(error)) from None
+
+
+class RejectCounter:
+    """Thread-safe count of rejected payloads per reason, with rate-limited logging.
+
+    Every service owns one (the :class:`rollerctl.transport.Node` does) and reports
+    ``counts()`` in its status counters. At most one log line per reason per
+    ``log_interval_s``, carrying the running count, so that a flood of bad payloads cannot
+    flood the log.
+    """
+
+    def __init__(
+        self,
+        logger: logging.Logger | None = None,
+        log_interval_s: float = 1.0,
+        level: int = logging.WARNING,
+    ) -> None:
+        self._logger = logger or logging.getLogger("rollerctl.rejects")
+        self._interval_s = log_interval_s
+        self._level = level
+        self._lock = threading.Lock()
+        self._counts: dict[str, int] = {}
+        self._last_log: dict[str, float] = {}
+
+    def reject(self, reason: str, detail: str = "", source: str = "") -> int:
+        """Count one rejection; log it unless this reason was logged recently.
+
+        Args:
+            reason: Short counter key (see :data:`REASONS`).
+            detail: Human-readable detail (logged, not stored).
+            source: Where the payload came from, e.g. its key expression.
+
+        Returns:
+            The running count for this reason.
+        """
+        now = time.monotonic()
+        with self._lock:
+            count = self._counts[reason] = self._counts.get(reason, 0) + 1
+            last = self._last_log.get(reason)
+            should_log = last is None or now - last >= self._interval_s
+            if should_log:
+                self._last_log[reason] = now
+        if should_log:
+            where = f"{source}: " if source else ""
+            self._logger.log(
+                self._level,
+                "%srejected payload (%s: %s) [%d so far]",
+                where,
+                reason,
+                detail,
+                count,
+            )
+        return count
+
+    def reject_error(self, error: ValidationError, source: str = "") -> int:
+        """Count a :class:`ValidationError` under its reason."""
+        return self.reject(error.reason, error.detail, source)
+
+    def counts(self) -> dict[str, int]:
+        """Snapshot of the counts per reason."""
+        with self._lock:
+            return dict(self._counts)
+
+    @property
+    def total(self) -> int:
+        """Total rejections so far."""
+        with self._lock:
+            return sum(self._counts.values())

@@ -1,0 +1,655 @@
+"""Zenoh transport: session configuration, key expressions, typed pub/sub, service nodes.
+
+Every Zenoh session of the project is configured here, obeying the network rules of
+``DESIGN.md``: mode ``peer``, UDP multicast scouting **off**, gossip scouting on, listen on
+the given endpoints or ``tcp/127.0.0.1:0``, connect to the given endpoints. Endpoints given
+on the command line or in code must be loopback (``127.0.0.0/8``, ``::1``, ``localhost``)
+or unix sockets; other interfaces only come from an explicit ``--zenoh-config`` file (the
+operator's choice, e.g. ``deploy/``). Multicast scouting is forced off even then.
+
+Public API:
+
+- ``add_zenoh_arguments(parser)``: ``--connect EP`` / ``--listen EP`` (repeatable),
+  ``--zenoh-config FILE``, ``--prefix P`` (default :data:`DEFAULT_PREFIX`).
+- ``make_config(connect=(), listen=(), config_file=None) -> zenoh.Config``;
+  ``config_from_args(args)``; ``open_session(config) -> zenoh.Session``.
+  Raises :class:`NetworkPolicyError` for a non-loopback endpoint.
+- ``Keys(prefix)``: every key expression (``cmd_twist``, ``cmd_mode``, ``cmd_joints``,
+  ``state_joints``, ``state_object``, ``sim_object``, ``state_object_measured``,
+  ``status(component)``, ``alive(component)``, ``status_all``, ``alive_all``).
+- ``publish(session, key, msg)`` and :class:`MessagePublisher` (``.put(msg)``): encode
+  and send with encoding ``application/json``.
+- :class:`Latest`: a subscriber callback that decodes into one message type and keeps the
+  latest valid sample with its local receive time (``time.monotonic()``); rejects are counted
+  in a :class:`rollerctl.messages.RejectCounter`. Never blocks the Zenoh thread.
+  ``subscribe_latest(session, key, MsgType, rejects) -> Latest``.
+- :class:`LatestByKey`: the same per key expression (for wildcards such as ``status_all``).
+- :class:`Node`: context manager for a service process: session, liveliness token
+  ``{p}/alive/{component}``, ``{p}/status/{component}`` at ~2 Hz from a status provider,
+  SIGTERM/SIGINT handlers that set ``node.stop``, orderly close.
+- ``alive_components(session, keys, timeout_s)`` (one liveliness query) and
+  ``wait_alive(session, keys, components, timeout_s)`` (raises :class:`NotAliveError`).
+
+Example (a service)::
+
+    with Node("controller", config_from_args(args), args.prefix, status_provider=f) as node:
+        twist = node.latest(node.keys.cmd_twist, Twist)
+        pub = node.publisher(node.keys.cmd_joints)
+        while not node.stop.wait(dt):
+            ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import json
+import logging
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable, Sequence
+from types import FrameType
+from typing import Any, Generic, TypeVar
+
+import msgspec
+import zenoh
+
+from rollerctl.exceptions import RollerctlError, ValidationError
+from rollerctl.messages import RejectCounter, Status, decode, encode
+
+DEFAULT_PREFIX = "rollerctl/hand0"
+DEFAULT_LISTEN = "tcp/127.0.0.1:0"
+STATUS_PERIOD_S = 0.5  # [s] status publication period (~2 Hz)
+_LOCAL_PROTOCOLS = frozenset({"unixsock-stream", "unixpipe", "vsock"})
+_KEY_FORBIDDEN = frozenset("*$#?@ ")
+
+log = logging.getLogger(__name__)
+
+M = TypeVar("M", bound=msgspec.Struct)
+
+
+class NetworkPolicyError(RollerctlError):
+    """An endpoint or configuration that the network rules of DESIGN.md forbid."""
+
+
+class NotAliveError(RollerctlError, TimeoutError):
+    """Components whose liveliness token did not appear in time; ``missing`` names them."""
+
+    def __init__(self, missing: Iterable[str], timeout_s: float) -> None:
+        self.missing = tuple(sorted(missing))
+        self.timeout_s = timeout_s
+        super().__init__(f"not alive after {timeout_s:g} s: {', '.join(self.missing)}")
+
+
+# --------------------------------------------------------------------------- config
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the connection flags every rollerctl process accepts.
+
+    Args:
+        parser: The command's parser.
+
+    Returns:
+        The same parser.
+    """
+    group = parser.add_argument_group("zenoh")
+    group.add_argument(
+        "--connect",
+        "-e",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable, loopback only)",
+    )
+    group.add_argument(
+        "--listen",
+        "-l",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on (repeatable, loopback only; default {DEFAULT_LISTEN})",
+    )
+    group.add_argument(
+        "--zenoh-config",
+        default=None,
+        metavar="FILE",
+        help="zenoh JSON5 config file (the only way to use non-loopback interfaces)",
+    )
+    group.add_argument(
+        "--prefix",
+        default=DEFAULT_PREFIX,
+        help=f"key expression prefix (default {DEFAULT_PREFIX})",
+    )
+    return parser
+
+
+def check_loopback(endpoint: str) -> str:
+    """Return ``endpoint`` if it is a loopback (or local socket) endpoint.
+
+    Args:
+        endpoint: A Zenoh endpoint ``proto/address[?metadata][#config]``.
+
+    Returns:
+        The endpoint, unchanged.
+
+    Raises:
+        NetworkPolicyError: Malformed, or not loopback.
+    """
+    locator = endpoint.split("#", 1)[0].split("?", 1)[0]
+    protocol, sep, address = locator.partition("/")
+    if not sep or not protocol or not address:
+        raise NetworkPolicyError(f"malformed endpoint {endpoint!r}; expected e.g. {DEFAULT_LISTEN}")
+    if protocol in _LOCAL_PROTOCOLS:
+        return endpoint
+    host, colon, port = address.rpartition(":")
+    if not colon or not port.isdigit():
+        raise NetworkPolicyError(f"endpoint {endpoint!r} has no port; e.g. {DEFAULT_LISTEN}")
+    host = host.strip("[]")
+    if host != "localhost":
+        try:
+            loopback = ipaddress.ip_address(host).is_loopback
+        except ValueError:
+            loopback = False
+        if not loopback:
+            raise NetworkPolicyError(
+                f"endpoint {endpoint!r} is not loopback: only 127.0.0.1/::1 on the command "
+                "line; other interfaces go in an explicit --zenoh-config file"
+            )
+    return endpoint
+
+
+def _endpoint_list(config: zenoh.Config, key: str) -> list[str] | None:
+    try:
+        value = json.loads(config.get_json(key))
+    except Exception:
+        return None
+    return value if isinstance(value, list) else None
+
+
+def make_config(
+    connect: Sequence[str] = (),
+    listen: Sequence[str] = (),
+    config_file: str | None = None,
+) -> zenoh.Config:
+    """Build a session configuration that obeys the network rules.
+
+    Args:
+        connect: Endpoints to connect to (loopback only).
+        listen: Endpoints to listen on (loopback only); ``tcp/127.0.0.1:0`` when empty and
+            the config file lists none.
+        config_file: Optional zenoh JSON5 file; its endpoints may be non-loopback. Its
+            mode and endpoints are kept; multicast scouting is forced off.
+
+    Returns:
+        The configuration.
+
+    Raises:
+        NetworkPolicyError: A non-loopback endpoint in ``connect`` or ``listen``.
+    """
+    connect = [check_loopback(e) for e in connect]
+    listen = [check_loopback(e) for e in listen]
+    config = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
+    if not config_file:
+        config.insert_json5("mode", json.dumps("peer"))
+    file_listen = _endpoint_list(config, "listen/endpoints") if config_file else []
+    file_connect = _endpoint_list(config, "connect/endpoints") if config_file else []
+    if listen or file_listen == []:
+        # file_listen None: a per-mode dict in the file, kept unless endpoints are given
+        listen = (file_listen or []) + (listen or [DEFAULT_LISTEN])
+        config.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect or file_connect == []:
+        config.insert_json5("connect/endpoints", json.dumps((file_connect or []) + connect))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    config.insert_json5("scouting/gossip/enabled", "true")
+    return config
+
+
+def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    """:func:`make_config` from the flags of :func:`add_zenoh_arguments`."""
+    return make_config(
+        connect=getattr(args, "connect", None) or (),
+        listen=getattr(args, "listen", None) or (),
+        config_file=getattr(args, "zenoh_config", None),
+    )
+
+
+def open_session(config: zenoh.Config) -> zenoh.Session:
+    """Open a Zenoh session with a configuration from :func:`make_config`."""
+    return zenoh.open(config)
+
+
+# --------------------------------------------------------------------------- keys
+
+
+class Keys:
+    """Every key expression of the protocol, under one prefix."""
+
+    def __init__(self, prefix: str = DEFAULT_PREFIX) -> None:
+        prefix = prefix.strip("/")
+        if not prefix or _KEY_FORBIDDEN.intersection(prefix) or "//" in prefix:
+            raise ValueError(f"invalid key prefix {prefix!r}: no wildcards, spaces or '//'")
+        self.prefix = prefix
+        self.cmd_twist = f"{prefix}/cmd/twist"
+        self.cmd_mode = f"{prefix}/cmd/mode"
+        self.cmd_joints = f"{prefix}/cmd/joints"
+        self.state_joints = f"{prefix}/state/joints"
+        self.state_object = f"{prefix}/state/object"
+        self.sim_object = f"{prefix}/sim/object"
+        self.state_object_measured = f"{prefix}/state/object_measured"
+        self.status_all = f"{prefix}/status/*"
+        self.alive_all = f"{prefix}/alive/*"
+
+    def status(self, component: str) -> str:
+        """Status key of one component."""
+        return f"{self.prefix}/status/{component}"
+
+    def alive(self, component: str) -> str:
+        """Liveliness token key of one component."""
+        return f"{self.prefix}/alive/{component}"
+
+    @staticmethod
+    def component_of(key: str) -> str:
+        """Last chunk of a ``status/...`` or ``alive/...`` key: the component name."""
+        return str(key).rsplit("/", 1)[-1]
+
+    def __repr__(self) -> str:
+        return f"Keys({self.prefix!r})"
+
+
+# --------------------------------------------------------------------------- pub/sub
+
+
+def publish(session: zenoh.Session, key: str, msg: msgspec.Struct) -> None:
+    """Encode ``msg`` and put it on ``key`` (encoding ``application/json``)."""
+    session.put(key, encode(msg), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+
+class MessagePublisher:
+    """A declared publisher that sends typed messages."""
+
+    def __init__(self, session: zenoh.Session, key: str, **options: Any) -> None:
+        self.key = key
+        self._publisher = session.declare_publisher(
+            key, encoding=zenoh.Encoding.APPLICATION_JSON, **options
+        )
+
+    def put(self, msg: msgspec.Struct) -> None:
+        """Encode and send one message."""
+        self._publisher.put(encode(msg))
+
+    @property
+    def matching(self) -> bool:
+        """Whether at least one subscriber currently matches this key."""
+        status = self._publisher.matching_status
+        return bool(getattr(status, "matching", status))
+
+    def wait_matching(self, timeout_s: float, poll_s: float = 0.02) -> bool:
+        """Wait until a subscriber matches; returns whether one did within ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while not self.matching:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(poll_s)
+        return True
+
+    def undeclare(self) -> None:
+        """Undeclare the publisher."""
+        self._publisher.undeclare()
+
+
+class Latest(Generic[M]):
+    """Subscriber callback keeping the latest valid message of one type.
+
+    Pass the instance as the handler of ``session.declare_subscriber``. The callback only
+    decodes and swaps a reference under a lock: it never blocks the Zenoh thread.
+
+    Attributes:
+        received: Valid samples received so far.
+        rejected: Invalid samples so far (also counted by reason in ``rejects``).
+    """
+
+    def __init__(
+        self,
+        msg_type: type[M],
+        rejects: RejectCounter | None = None,
+        source: str = "",
+    ) -> None:
+        self.msg_type = msg_type
+        self.rejects = rejects if rejects is not None else RejectCounter()
+        self.source = source
+        self.received = 0
+        self.rejected = 0
+        self._lock = threading.Lock()
+        self._new = threading.Condition(self._lock)
+        self._msg: M | None = None
+        self._time_s = 0.0
+        self._key = ""
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        """Zenoh callback: decode, keep if valid, count if not."""
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        key = str(sample.key_expr)
+        try:
+            msg = decode(self.msg_type, sample.payload.to_bytes())
+        except ValidationError as error:
+            with self._lock:
+                self.rejected += 1
+            self.rejects.reject_error(error, self.source or key)
+            return
+        now = time.monotonic()
+        with self._lock:
+            self._msg, self._time_s, self._key = msg, now, key
+            self.received += 1
+            self._new.notify_all()
+
+    def get(self) -> M | None:
+        """The latest valid message, or None if none has arrived."""
+        with self._lock:
+            return self._msg
+
+    def get_with_time(self) -> tuple[M | None, float]:
+        """The latest message and its local receive time [s] (``time.monotonic()``)."""
+        with self._lock:
+            return self._msg, self._time_s
+
+    def age_s(self, now_s: float | None = None) -> float:
+        """Seconds since the latest valid message arrived (``inf`` if none)."""
+        with self._lock:
+            if self._msg is None:
+                return float("inf")
+            t = self._time_s
+        return (time.monotonic() if now_s is None else now_s) - t
+
+    def wait(self, timeout_s: float, newer_than: int = 0) -> M | None:
+        """Block (not in a Zenoh callback!) until ``received > newer_than``, or timeout.
+
+        Args:
+            timeout_s: Maximum wait [s].
+            newer_than: Value of ``received`` to exceed; 0 waits for the first message.
+
+        Returns:
+            The latest message, or None on timeout.
+        """
+        with self._new:
+            self._new.wait_for(lambda: self.received > newer_than, timeout=timeout_s)
+            return self._msg if self.received > newer_than else None
+
+
+class LatestByKey(Generic[M]):
+    """Latest valid message per key expression (use with wildcard keys, e.g. statuses)."""
+
+    def __init__(self, msg_type: type[M], rejects: RejectCounter | None = None) -> None:
+        self.msg_type = msg_type
+        self.rejects = rejects if rejects is not None else RejectCounter()
+        self._lock = threading.Lock()
+        self._latest: dict[str, tuple[M, float]] = {}
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        """Zenoh callback: decode, keep per key if valid, count if not."""
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        key = str(sample.key_expr)
+        try:
+            msg = decode(self.msg_type, sample.payload.to_bytes())
+        except ValidationError as error:
+            self.rejects.reject_error(error, key)
+            return
+        now = time.monotonic()
+        with self._lock:
+            self._latest[key] = (msg, now)
+
+    def snapshot(self) -> dict[str, tuple[M, float]]:
+        """Copy of ``{key: (message, receive time [s, monotonic])}``."""
+        with self._lock:
+            return dict(self._latest)
+
+
+def subscribe_latest(
+    session: zenoh.Session,
+    key: str,
+    msg_type: type[M],
+    rejects: RejectCounter | None = None,
+) -> tuple[Latest[M], zenoh.Subscriber]:
+    """Declare a subscriber on ``key`` that keeps the latest valid ``msg_type``.
+
+    Returns:
+        The :class:`Latest` holder and the subscriber (keep it; undeclare it to stop).
+    """
+    latest = Latest(msg_type, rejects, source=key)
+    return latest, session.declare_subscriber(key, latest)
+
+
+# --------------------------------------------------------------------------- liveliness
+
+
+def alive_components(session: zenoh.Session, keys: Keys, timeout_s: float = 1.0) -> set[str]:
+    """Components whose liveliness token is present now (one liveliness query)."""
+    alive: set[str] = set()
+    for reply in session.liveliness().get(keys.alive_all, timeout=timeout_s):
+        if reply.ok is not None:
+            alive.add(Keys.component_of(reply.ok.key_expr))
+    return alive
+
+
+def wait_alive(
+    session: zenoh.Session,
+    keys: Keys,
+    components: Iterable[str],
+    timeout_s: float,
+) -> None:
+    """Wait until every component's liveliness token ``{p}/alive/{component}`` is present.
+
+    Args:
+        session: An open session.
+        keys: The key set (prefix).
+        components: Component names, e.g. ``("sim", "controller")``.
+        timeout_s: Maximum wait [s].
+
+    Raises:
+        NotAliveError: Some components were not alive within ``timeout_s``.
+    """
+    wanted = set(components)
+    alive: set[str] = set()
+    changed = threading.Condition()
+
+    def on_token(sample: zenoh.Sample) -> None:
+        name = Keys.component_of(sample.key_expr)
+        with changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                alive.add(name)
+            else:
+                alive.discard(name)
+            changed.notify_all()
+
+    subscriber = session.liveliness().declare_subscriber(keys.alive_all, on_token, history=True)
+    try:
+        deadline = time.monotonic() + timeout_s
+        with changed:
+            while not wanted <= alive:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise NotAliveError(wanted - alive, timeout_s)
+                changed.wait(min(remaining, 0.1))
+    finally:
+        subscriber.undeclare()
+
+
+# --------------------------------------------------------------------------- node
+
+
+StatusProvider = Callable[[], Status]
+
+
+class Node:
+    """A service process on Zenoh: session, liveliness, status, signals, orderly close.
+
+    On ``__enter__``: opens the session, declares the liveliness token
+    ``{p}/alive/{component}``, starts the status thread (``{p}/status/{component}`` every
+    ``status_period_s``, from ``status_provider()`` or a plain ``ok``; the node's reject
+    counts are merged into the counters as ``rejected_<reason>``), and, from the main
+    thread, installs SIGTERM/SIGINT handlers that set :attr:`stop` (a second signal
+    raises ``KeyboardInterrupt``). On ``__exit__``: stops the status thread, publishes a
+    last status (``detail="stopped"``), undeclares subscribers, publishers and the token,
+    closes the session and restores the signal handlers.
+
+    Attributes:
+        component: Component name (``controller``, ``sim``, ``bridge``, ...).
+        keys: The :class:`Keys` of the prefix.
+        session: The open session (inside the ``with`` block).
+        stop: Set when the process should exit.
+        rejects: The node's :class:`RejectCounter`, shared by :meth:`latest`.
+    """
+
+    def __init__(
+        self,
+        component: str,
+        config: zenoh.Config,
+        prefix: str = DEFAULT_PREFIX,
+        status_provider: StatusProvider | None = None,
+        status_period_s: float = STATUS_PERIOD_S,
+        install_signal_handlers: bool = True,
+    ) -> None:
+        Status(component=component, state="ok")  # validates the name
+        self.component = component
+        self.keys = Keys(prefix)
+        self.config = config
+        self.status_provider = status_provider
+        self.status_period_s = status_period_s
+        self.stop = threading.Event()
+        self.rejects = RejectCounter(logging.getLogger(f"rollerctl.{component}.rejects"))
+        self.session: zenoh.Session | None = None
+        self._install_signals = install_signal_handlers
+        self._token: zenoh.LivelinessToken | None = None
+        self._declared: list[Any] = []
+        self._status_pub: MessagePublisher | None = None
+        self._status_thread: threading.Thread | None = None
+        self._previous_handlers: dict[int, Any] = {}
+
+    # -- lifecycle
+
+    def __enter__(self) -> Node:
+        self.session = zenoh.open(self.config)
+        try:
+            self._token = self.session.liveliness().declare_token(self.keys.alive(self.component))
+            self._status_pub = MessagePublisher(self.session, self.keys.status(self.component))
+            if self._install_signals and threading.current_thread() is threading.main_thread():
+                for signum in (signal.SIGTERM, signal.SIGINT):
+                    self._previous_handlers[signum] = signal.signal(signum, self._on_signal)
+            self._status_thread = threading.Thread(
+                target=self._status_loop, name=f"{self.component}-status", daemon=True
+            )
+            self._status_thread.start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the status thread, undeclare everything, close the session (idempotent)."""
+        self.stop.set()
+        if self._status_thread is not None:
+            self._status_thread.join(timeout=2.0)
+            self._status_thread = None
+            self._publish_status(final=True)
+        for entity in reversed(self._declared):
+            _quietly(entity.undeclare)
+        self._declared.clear()
+        if self._status_pub is not None:
+            _quietly(self._status_pub.undeclare)
+            self._status_pub = None
+        if self._token is not None:
+            _quietly(self._token.undeclare)
+            self._token = None
+        if self.session is not None:
+            _quietly(self.session.close)
+            self.session = None
+        for signum, handler in self._previous_handlers.items():
+            signal.signal(signum, handler)
+        self._previous_handlers.clear()
+
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        if self.stop.is_set():
+            raise KeyboardInterrupt
+        log.info("%s: signal %d, stopping", self.component, signum)
+        self.stop.set()
+
+    def request_stop(self) -> None:
+        """Ask the node's loops to exit (same as SIGTERM)."""
+        self.stop.set()
+
+    # -- helpers
+
+    def _session(self) -> zenoh.Session:
+        if self.session is None:
+            raise RollerctlError(f"node {self.component!r} is not open (use `with Node(...)`)")
+        return self.session
+
+    def publisher(self, key: str, **options: Any) -> MessagePublisher:
+        """Declare a typed publisher, undeclared when the node closes."""
+        pub = MessagePublisher(self._session(), key, **options)
+        self._declared.append(pub)
+        return pub
+
+    def latest(self, key: str, msg_type: type[M]) -> Latest[M]:
+        """Subscribe to ``key``, keeping the latest valid ``msg_type`` (rejects counted)."""
+        latest = Latest(msg_type, self.rejects, source=key)
+        self._declared.append(self._session().declare_subscriber(key, latest))
+        return latest
+
+    def subscribe(self, key: str, callback: Callable[[zenoh.Sample], None]) -> zenoh.Subscriber:
+        """Declare a raw subscriber (the callback must not block)."""
+        sub = self._session().declare_subscriber(key, callback)
+        self._declared.append(sub)
+        return sub
+
+    def status_message(
+        self, state: str = "ok", detail: str = "", counters: dict[str, float] | None = None
+    ) -> Status:
+        """A :class:`Status` of this component, stamped now (for status providers)."""
+        return Status(
+            component=self.component, state=state, detail=detail, counters=dict(counters or {})
+        )
+
+    # -- status
+
+    def _current_status(self) -> Status:
+        if self.status_provider is None:
+            status = self.status_message()
+        else:
+            try:
+                status = self.status_provider()
+            except Exception as error:
+                status = self.status_message("fault", f"status provider failed: {error!r}")
+        for reason, count in self.rejects.counts().items():
+            status.counters.setdefault(f"rejected_{reason}", count)
+        return status
+
+    def _publish_status(self, final: bool = False) -> None:
+        if self._status_pub is None:
+            return
+        status = self._current_status()
+        if final:
+            status.detail = "stopped" if not status.detail else f"stopped; {status.detail}"
+        try:
+            self._status_pub.put(status)
+        except Exception as error:
+            log.warning("%s: status publish failed: %r", self.component, error)
+
+    def _status_loop(self) -> None:
+        while True:
+            self._publish_status()
+            if self.stop.wait(self.status_period_s):
+                return
+
+
+def _quietly(action: Callable[[], object]) -> None:
+    try:
+        action()
+    except Exception as error:
+        log.debug("ignored while closing: %r", error)

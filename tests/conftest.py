@@ -1,0 +1,66 @@
+"""Shared fixtures: free loopback ports and a Zenoh hub session (multicast off, loopback).
+
+- ``free_port``: a TCP port on 127.0.0.1 that was free a moment ago.
+- ``zenoh_hub``: an open session listening on ``tcp/127.0.0.1:PORT``; other sessions and
+  subprocesses join with ``--connect hub.endpoint`` (see :class:`ZenohHub`).
+- ``ZenohHub(port)`` / ``open_peer(*connect)``: the same, as plain helpers.
+"""
+
+from __future__ import annotations
+
+import socket
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+
+from rollerctl.transport import make_config
+
+
+def find_free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now (the OS picks it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def open_peer(*connect: str, listen: tuple[str, ...] = ()) -> zenoh.Session:
+    """A peer session (multicast off) connecting to ``connect`` and listening on loopback."""
+    return zenoh.open(make_config(connect=connect, listen=listen))
+
+
+class ZenohHub:
+    """A session listening on ``tcp/127.0.0.1:port`` that others connect to."""
+
+    def __init__(self, port: int) -> None:
+        self.port = port
+        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.session = zenoh.open(make_config(listen=[self.endpoint]))
+
+    def peer(self) -> zenoh.Session:
+        """Open another session connected to this hub (close it yourself)."""
+        return open_peer(self.endpoint)
+
+    def args(self) -> list[str]:
+        """CLI flags that join this hub."""
+        return ["--connect", self.endpoint]
+
+    def close(self) -> None:
+        """Close the hub session."""
+        self.session.close()
+
+
+@pytest.fixture
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1."""
+    return find_free_port()
+
+
+@pytest.fixture
+def zenoh_hub(free_port: int) -> Iterator[ZenohHub]:
+    """A Zenoh hub session on a free loopback port, closed after the test."""
+    hub = ZenohHub(free_port)
+    try:
+        yield hub
+    finally:
+        hub.close()
