@@ -1,0 +1,530 @@
+"""The PyBullet world of ``rollerctl sim``: the hand, one object, contacts, actuation.
+
+The hand is ``urdf/roller_grasper.urdf`` (the file Pinocchio loads too), a fixed base whose
+link frame is the palm frame G: PyBullet's world frame *is* G, Z_G up, gravity -9.81 m/s²
+along Z_G. Only the rollers and the palm collide (that is the URDF's choice).
+
+Actuation is the real hand's (``docs/sim.md``):
+
+- proximal A_i: ``POSITION_CONTROL`` with ``force`` = the commanded effort, clipped to the
+  XM430's stall torque. A target pressed past the contact saturates the motor: this
+  current-limited position mode is what squeezes the object.
+- pivot B_i: ``POSITION_CONTROL`` with the servo's torque (a hobby servo has no current
+  limit; a commanded effort is ignored).
+- roller C_i: ``VELOCITY_CONTROL`` with the gearmotor's stall torque as the force limit.
+
+Every target is clipped to the joint's limits (position, velocity, effort) of
+:func:`rollerctl.params.limits_of`: no command drives a joint beyond them.
+
+Contact parameters (neoprene O-rings on the rollers, rubber object; the reasoning, with
+numbers, is in ``docs/sim.md``). Bullet combines two bodies' coefficients as
+``mu = mu_0 mu_1`` (lateral) and ``s = s_0 mu_1 + s_1 mu_0`` (spinning, rolling), stiffness in
+series and damping summed. The neoprene is the reference surface (lateral friction 1.0,
+the only compliant body); the object carries the pair's Coulomb coefficient, so the combined
+lateral friction is the object's ``friction`` (0.8 for the nominal ball). The roller's
+spinning and rolling coefficients are divided by the object's friction so that the
+*combined* values are the ones of :class:`ContactParams`:
+
+- torsional (soft-finger) friction 1.5 mm: for a contact patch of radius a the torsional
+  limit is about (3π/16)·μ·a·N (Hertz pressure); a ≈ 2-3 mm for a 60 mm ball on a 25 mm
+  neoprene roller at a few newtons. This is what transmits PPx's R_X (pivot spin about the
+  contact normal).
+- rolling friction 50 µm: rolling-resistance coefficient ~0.005 of rubber times the
+  effective radius (~9 mm): small, the rollers roll the object freely.
+- contact stiffness 1e4 N/m, damping 20 N·s/m: the secant stiffness of a Hertz contact on
+  neoprene (E ≈ 3 MPa) at ~3 N is ~7e3 N/m (0.4 mm indentation); the damping is about
+  critical for the 50 g ball on that spring (2·sqrt(k·m) ≈ 45 N·s/m), lowered to keep
+  Bullet's ERP (k·dt / (k·dt + d) ≈ 0.33 at dt = 1 ms) in its stable range.
+
+Objects are built by :data:`OBJECT_BUILDERS` (sphere; box and cylinder plug in the same way).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet
+
+from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE, limits_of
+from rollerctl.urdf import URDF_PATH
+
+GRAVITY_M_S2 = 9.81
+TIMESTEP_S = 1e-3  # 1 kHz physics
+SOLVER_ITERATIONS = 100
+
+# Default proximal force limit while the sim holds its initial grasp (before any command):
+# 0.3 N·m over a ~0.09 m finger is ~3 N normal force per contact, ~6x the 0.49 N weight of
+# the nominal ball over 3 contacts with μ = 0.8, at 7 % of the XM430's stall torque.
+DEFAULT_SQUEEZE_EFFORT = 0.3  # [N·m]
+# Proximal targets pressed this far past the contact. 1.5° is ~2.4 mm at the roller: against
+# an opposing finger (VVx, VVV, ...) the neoprene would need ~24 N to give way that far, so
+# the motor saturates at its effort (the squeeze); a ball resting on H rollers (HHx, HHH)
+# is only lifted by that much.
+DEFAULT_SQUEEZE_RAD = math.radians(1.5)
+SETTLE_S = 0.6  # [s] sim time to settle the grasp before the sim reports ready
+CONTACT_SEARCH_M = 0.003  # [m] a roller this close to the object is in the grasp
+COMMAND_TIMEOUT_S = 0.1  # [s] older joint commands are stale: rollers stop, joints hold
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """Combined (roller-object) contact parameters; see the module docstring."""
+
+    neoprene_lateral_friction: float = 1.0  # [-] reference surface; pair μ = object's
+    torsional_friction_m: float = 1.5e-3  # [m] combined spinning friction (soft finger)
+    rolling_friction_m: float = 5e-5  # [m] combined rolling friction
+    stiffness_n_m: float = 1.0e4  # [N/m] neoprene layer
+    damping_n_s_m: float = 20.0  # [N·s/m]
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The manipulated object: a shape, its dimensions [m], mass [kg] and pair friction.
+
+    ``dimensions_m``: ``(radius,)`` for a sphere, half extents ``(hx, hy, hz)`` for a box,
+    ``(radius, length)`` for a cylinder (axis along its local Z).
+    """
+
+    shape: str = "sphere"
+    dimensions_m: tuple[float, ...] = (NOMINAL_SPHERE.radius,)
+    mass_kg: float = NOMINAL_SPHERE.mass_kg
+    friction: float = NOMINAL_SPHERE.friction
+    rgba: tuple[float, float, float, float] = (0.85, 0.2, 0.15, 1.0)
+
+    @staticmethod
+    def sphere(
+        radius_m: float = NOMINAL_SPHERE.radius,
+        mass_kg: float = NOMINAL_SPHERE.mass_kg,
+        friction: float = NOMINAL_SPHERE.friction,
+    ) -> ObjectSpec:
+        """A solid sphere (the nominal ball by default)."""
+        return ObjectSpec("sphere", (float(radius_m),), float(mass_kg), float(friction))
+
+
+def _sphere_shapes(spec: ObjectSpec, client: int) -> tuple[int, int]:
+    (radius,) = spec.dimensions_m
+    col = pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=radius, physicsClientId=client)
+    vis = pybullet.createVisualShape(
+        pybullet.GEOM_SPHERE, radius=radius, rgbaColor=spec.rgba, physicsClientId=client
+    )
+    return col, vis
+
+
+def _box_shapes(spec: ObjectSpec, client: int) -> tuple[int, int]:
+    half = list(spec.dimensions_m)
+    col = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half, physicsClientId=client)
+    vis = pybullet.createVisualShape(
+        pybullet.GEOM_BOX, halfExtents=half, rgbaColor=spec.rgba, physicsClientId=client
+    )
+    return col, vis
+
+
+def _cylinder_shapes(spec: ObjectSpec, client: int) -> tuple[int, int]:
+    radius, length = spec.dimensions_m
+    col = pybullet.createCollisionShape(
+        pybullet.GEOM_CYLINDER, radius=radius, height=length, physicsClientId=client
+    )
+    vis = pybullet.createVisualShape(
+        pybullet.GEOM_CYLINDER,
+        radius=radius,
+        length=length,
+        rgbaColor=spec.rgba,
+        physicsClientId=client,
+    )
+    return col, vis
+
+
+# shape name -> (spec, client) -> (collision shape id, visual shape id)
+OBJECT_BUILDERS: dict[str, Callable[[ObjectSpec, int], tuple[int, int]]] = {
+    "sphere": _sphere_shapes,
+    "box": _box_shapes,
+    "cylinder": _cylinder_shapes,
+}
+
+
+@dataclass
+class JointTargets:
+    """Targets of the nine joints, by name: position [rad], velocity [rad/s], effort [N·m]."""
+
+    position_rad: dict[str, float] = field(default_factory=dict)
+    velocity_rad_s: dict[str, float] = field(default_factory=dict)
+    effort: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class JointSample:
+    """Joint state in :data:`JOINT_NAMES` order: positions, velocities, applied efforts."""
+
+    position_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    effort: np.ndarray
+
+
+@dataclass(frozen=True)
+class ObjectSample:
+    """Object pose and twist in G: centre of mass, x-y-z-w quaternion, linear and angular."""
+
+    position_m: np.ndarray
+    orientation_xyzw: np.ndarray
+    linear_m_s: np.ndarray
+    angular_rad_s: np.ndarray
+
+
+@dataclass(frozen=True)
+class ContactSample:
+    """One roller-object contact point: finger, point on the roller and normal in G."""
+
+    finger: int
+    position_on_roller_m: np.ndarray
+    normal_G: np.ndarray  # from the object toward the roller (PyBullet: B -> A)
+    normal_force_n: float
+    distance_m: float
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+class Scene:
+    """The hand, one object and the actuation of the real joints, in one PyBullet client.
+
+    Args:
+        obj: The object to create.
+        contact: Contact parameters (combined roller-object values).
+        gui: Open PyBullet's GUI instead of DIRECT.
+        timestep_s: Physics timestep (≤ 1 ms).
+    """
+
+    def __init__(
+        self,
+        obj: ObjectSpec | None = None,
+        contact: ContactParams | None = None,
+        gui: bool = False,
+        timestep_s: float = TIMESTEP_S,
+    ) -> None:
+        if obj is None:
+            obj = ObjectSpec.sphere()
+        if obj.shape not in OBJECT_BUILDERS:
+            raise ValueError(
+                f"unknown object shape {obj.shape!r}; expected one of {sorted(OBJECT_BUILDERS)}"
+            )
+        self.obj = obj
+        self.contact = ContactParams() if contact is None else contact
+        self.timestep_s = float(timestep_s)
+        self.time_s = 0.0
+        self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+        c = self.client
+        pybullet.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=c)
+        pybullet.setPhysicsEngineParameter(
+            fixedTimeStep=self.timestep_s,
+            numSubSteps=0,
+            numSolverIterations=SOLVER_ITERATIONS,
+            physicsClientId=c,
+        )
+        self.hand = pybullet.loadURDF(
+            str(URDF_PATH),
+            basePosition=(0.0, 0.0, 0.0),
+            baseOrientation=(0.0, 0.0, 0.0, 1.0),
+            useFixedBase=True,
+            flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=c,
+        )
+        self.joint_index: dict[str, int] = {}
+        for j in range(pybullet.getNumJoints(self.hand, physicsClientId=c)):
+            name = pybullet.getJointInfo(self.hand, j, physicsClientId=c)[1].decode()
+            self.joint_index[name] = j
+        missing = set(JOINT_NAMES) - set(self.joint_index)
+        if missing:
+            raise ValueError(f"URDF {URDF_PATH} lacks joints {sorted(missing)}")
+        self._indices = [self.joint_index[n] for n in JOINT_NAMES]
+        self.roller_link = {i: self.joint_index[f"roller_{i}"] for i in (1, 2, 3)}
+        self.object = self._create_object(obj)
+        self._set_contact_dynamics()
+        self.fingers_in_grasp: tuple[int, ...] = ()
+        # current targets, per joint name
+        self._position = {n: 0.0 for n in JOINT_NAMES}
+        self._velocity = {n: 0.0 for n in JOINT_NAMES}
+        self._effort = {n: self._default_effort(n) for n in JOINT_NAMES}
+        self._held = False
+        self.command_timeout_s = COMMAND_TIMEOUT_S
+        self.last_command_s = -math.inf
+        self._apply()
+
+    # ------------------------------------------------------------------ construction
+    def _create_object(self, obj: ObjectSpec) -> int:
+        c = self.client
+        col, vis = OBJECT_BUILDERS[obj.shape](obj, c)
+        body = pybullet.createMultiBody(
+            baseMass=obj.mass_kg,
+            baseCollisionShapeIndex=col,
+            baseVisualShapeIndex=vis,
+            basePosition=(0.0, 0.0, 0.3),
+            physicsClientId=c,
+        )
+        pybullet.changeDynamics(
+            body,
+            -1,
+            lateralFriction=obj.friction,
+            spinningFriction=0.0,
+            rollingFriction=0.0,
+            restitution=0.0,
+            linearDamping=0.0,
+            angularDamping=0.0,
+            activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING,
+            physicsClientId=c,
+        )
+        return body
+
+    def _set_contact_dynamics(self) -> None:
+        c, p = self.client, self.contact
+        mu_obj = max(self.obj.friction, 1e-6)
+        for link in (-1, *self.roller_link.values()):
+            pybullet.changeDynamics(
+                self.hand,
+                link,
+                lateralFriction=p.neoprene_lateral_friction,
+                spinningFriction=p.torsional_friction_m / mu_obj,
+                rollingFriction=p.rolling_friction_m / mu_obj,
+                restitution=0.0,
+                contactStiffness=p.stiffness_n_m,
+                contactDamping=p.damping_n_s_m,
+                physicsClientId=c,
+            )
+
+    @staticmethod
+    def _default_effort(name: str) -> float:
+        if name.startswith("proximal"):
+            return DEFAULT_SQUEEZE_EFFORT
+        return limits_of(name).effort
+
+    # ------------------------------------------------------------------ placement
+    def reset(
+        self,
+        q_by_name: Mapping[str, float],
+        object_position_G: Iterable[float],
+        object_orientation_xyzw: Iterable[float] = (0.0, 0.0, 0.0, 1.0),
+    ) -> None:
+        """Teleport joints and object (zero velocities) and hold the joints there."""
+        c = self.client
+        for name in JOINT_NAMES:
+            q = float(q_by_name.get(name, 0.0))
+            pybullet.resetJointState(self.hand, self.joint_index[name], q, 0.0, physicsClientId=c)
+            self._position[name] = q
+            self._velocity[name] = 0.0
+        pybullet.resetBasePositionAndOrientation(
+            self.object,
+            [float(v) for v in object_position_G],
+            [float(v) for v in object_orientation_xyzw],
+            physicsClientId=c,
+        )
+        pybullet.resetBaseVelocity(self.object, (0, 0, 0), (0, 0, 0), physicsClientId=c)
+        self._held = False
+        self._apply()
+
+    def _roller_distance_m(self, finger: int) -> float:
+        pts = pybullet.getClosestPoints(
+            self.hand,
+            self.object,
+            distance=0.05,
+            linkIndexA=self.roller_link[finger],
+            physicsClientId=self.client,
+        )
+        return min((pt[8] for pt in pts), default=math.inf)
+
+    def close_on_object(
+        self,
+        q_by_name: Mapping[str, float],
+        object_position_G: Iterable[float],
+        object_orientation_xyzw: Iterable[float] = (0.0, 0.0, 0.0, 1.0),
+        squeeze_rad: float = DEFAULT_SQUEEZE_RAD,
+        effort: float = DEFAULT_SQUEEZE_EFFORT,
+        settle_s: float = SETTLE_S,
+    ) -> tuple[int, ...]:
+        """Place the grasp, press the touching fingers into the object and settle.
+
+        The fingers whose roller is within :data:`CONTACT_SEARCH_M` of the object are in
+        the grasp; their proximal target moves ``squeeze_rad`` in the direction that closes
+        the roller on the object, with ``effort`` as the force limit.
+
+        Returns:
+            The fingers in the grasp.
+        """
+        self.reset(q_by_name, object_position_G, object_orientation_xyzw)
+        c = self.client
+        fingers = []
+        for i in (1, 2, 3):
+            d0 = self._roller_distance_m(i)
+            if d0 > CONTACT_SEARCH_M:
+                continue
+            name = f"proximal_{i}"
+            q0 = self._position[name]
+            # Which way closes the roller on the object? Probe the geometry.
+            j = self.joint_index[name]
+            pybullet.resetJointState(self.hand, j, q0 + 1e-3, 0.0, physicsClientId=c)
+            sign = 1.0 if self._roller_distance_m(i) < d0 else -1.0
+            pybullet.resetJointState(self.hand, j, q0, 0.0, physicsClientId=c)
+            lim = limits_of(name)
+            self._position[name] = _clip(q0 + sign * squeeze_rad, lim.lower_rad, lim.upper_rad)
+            self._effort[name] = _clip(effort, 0.0, lim.effort)
+            fingers.append(i)
+        self.fingers_in_grasp = tuple(fingers)
+        self._apply()
+        self.step(max(1, round(settle_s / self.timestep_s)))
+        return self.fingers_in_grasp
+
+    # ------------------------------------------------------------------ actuation
+    def command(self, targets: JointTargets, now_s: float) -> None:
+        """Apply a joint command received at ``now_s`` (any clock, used by the watchdog)."""
+        self.set_targets(targets)
+        self.last_command_s = float(now_s)
+
+    def enforce_watchdog(self, now_s: float) -> bool:
+        """Hold (:meth:`hold`) if the last command is older than the timeout; True if held.
+
+        Before the first command the sim holds its settled grasp (that is not stale).
+        """
+        if math.isfinite(self.last_command_s) and now_s - self.last_command_s > (
+            self.command_timeout_s
+        ):
+            self.hold()
+        return self._held
+
+    def set_targets(self, targets: JointTargets) -> None:
+        """Set joint targets (missing names keep theirs); every value is clipped to limits."""
+        for name, value in targets.position_rad.items():
+            if name in self._position and math.isfinite(value):
+                lim = limits_of(name)
+                if not lim.continuous:
+                    self._position[name] = _clip(value, lim.lower_rad, lim.upper_rad)
+        for name, value in targets.velocity_rad_s.items():
+            if name in self._velocity and math.isfinite(value):
+                vmax = limits_of(name).velocity_rad_s
+                self._velocity[name] = _clip(value, -vmax, vmax)
+        for name, value in targets.effort.items():
+            if name.startswith("proximal") and name in self._effort and math.isfinite(value):
+                self._effort[name] = _clip(value, 0.0, limits_of(name).effort)
+        self._held = False
+        self._apply()
+
+    def hold(self) -> None:
+        """Stop the rollers and hold every other joint at its present position.
+
+        The proximal force limits are kept: the grasp keeps squeezing. Idempotent: calling
+        it again while held changes nothing (the hold position is the one of the first call).
+        """
+        if self._held:
+            return
+        q = self.joint_state().position_rad
+        for k, name in enumerate(JOINT_NAMES):
+            if not name.startswith("roller"):
+                self._position[name] = float(q[k])
+            self._velocity[name] = 0.0
+        self._held = True
+        self._apply()
+
+    @property
+    def held(self) -> bool:
+        """True while the joints hold after :meth:`hold` (until the next targets)."""
+        return self._held
+
+    def _apply(self) -> None:
+        c = self.client
+        for name in JOINT_NAMES:
+            j = self.joint_index[name]
+            lim = limits_of(name)
+            if name.startswith("roller"):
+                pybullet.setJointMotorControl2(
+                    self.hand,
+                    j,
+                    pybullet.VELOCITY_CONTROL,
+                    targetVelocity=self._velocity[name],
+                    force=lim.effort,
+                    physicsClientId=c,
+                )
+            else:
+                pybullet.setJointMotorControl2(
+                    self.hand,
+                    j,
+                    pybullet.POSITION_CONTROL,
+                    targetPosition=self._position[name],
+                    targetVelocity=self._velocity[name],
+                    force=self._effort[name],
+                    maxVelocity=lim.velocity_rad_s,
+                    physicsClientId=c,
+                )
+
+    # ------------------------------------------------------------------ stepping, state
+    def step(self, n: int = 1) -> None:
+        """Advance the physics by ``n`` timesteps."""
+        for _ in range(n):
+            pybullet.stepSimulation(physicsClientId=self.client)
+        self.time_s += n * self.timestep_s
+
+    def joint_state(self) -> JointSample:
+        """Positions, velocities and applied motor efforts in :data:`JOINT_NAMES` order."""
+        states = pybullet.getJointStates(self.hand, self._indices, physicsClientId=self.client)
+        return JointSample(
+            position_rad=np.array([s[0] for s in states]),
+            velocity_rad_s=np.array([s[1] for s in states]),
+            effort=np.array([s[3] for s in states]),
+        )
+
+    def q_by_name(self) -> dict[str, float]:
+        """Present joint positions by name."""
+        q = self.joint_state().position_rad
+        return {n: float(v) for n, v in zip(JOINT_NAMES, q, strict=True)}
+
+    def object_state(self) -> ObjectSample:
+        """Ground-truth pose and twist of the object in G (= PyBullet's world frame)."""
+        c = self.client
+        pos, quat = pybullet.getBasePositionAndOrientation(self.object, physicsClientId=c)
+        lin, ang = pybullet.getBaseVelocity(self.object, physicsClientId=c)
+        return ObjectSample(np.array(pos), np.array(quat), np.array(lin), np.array(ang))
+
+    def contacts(self) -> list[ContactSample]:
+        """Active roller-object contacts."""
+        out = []
+        link_finger = {link: i for i, link in self.roller_link.items()}
+        for pt in pybullet.getContactPoints(self.hand, self.object, physicsClientId=self.client):
+            finger = link_finger.get(pt[3])
+            if finger is None:
+                continue
+            out.append(
+                ContactSample(
+                    finger=finger,
+                    position_on_roller_m=np.array(pt[5]),
+                    normal_G=np.array(pt[7]),
+                    normal_force_n=float(pt[9]),
+                    distance_m=float(pt[8]),
+                )
+            )
+        return out
+
+    def link_frame(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """World (G) position and 3x3 rotation of the child link of joint ``name``."""
+        ls = pybullet.getLinkState(
+            self.hand,
+            self.joint_index[name],
+            computeForwardKinematics=True,
+            physicsClientId=self.client,
+        )
+        rot = np.array(pybullet.getMatrixFromQuaternion(ls[5])).reshape(3, 3)
+        return np.array(ls[4]), rot
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (idempotent)."""
+        if self.client >= 0:
+            try:
+                pybullet.disconnect(physicsClientId=self.client)
+            except pybullet.error:
+                pass
+            self.client = -1
+
+    def __enter__(self) -> Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
