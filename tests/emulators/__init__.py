@@ -1,0 +1,1 @@
+"""Protocol emulators of the hand's hardware, each on a pseudo-terminal (no hardware needed)."""

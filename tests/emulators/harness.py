@@ -1,0 +1,61 @@
+"""Run an emulator as its own process and talk to its control channel (stdin/stdout lines)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+
+
+class EmulatorProcess:
+    """``python3 tests/emulators/<script> --link PATH ...``; ``command()`` returns its JSON reply."""
+
+    def __init__(self, script: str, link_path: str, *args: str) -> None:
+        self.link_path = link_path
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HERE / script), "--link", link_path, *args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+        )
+        ready = self._readline()
+        if ready.get("ready") is not True:
+            raise RuntimeError(f"emulator {script} did not start: {ready}")
+
+    def _readline(self) -> dict[str, Any]:
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"emulator exited with {self.proc.poll()}")
+        return json.loads(line)
+
+    def command(self, line: str) -> dict[str, Any]:
+        """Send one control line (e.g. ``"state"``, ``"vanish"``) and return the reply."""
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        return self._readline()
+
+    def close(self) -> None:
+        """Stop the emulator."""
+        if self.proc.poll() is None:
+            try:
+                self.command("quit")
+            except (RuntimeError, BrokenPipeError, OSError):
+                pass
+            try:
+                self.proc.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+    def __enter__(self) -> EmulatorProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
