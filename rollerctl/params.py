@@ -20,8 +20,10 @@ Why these numbers (the paper gives none; the reasoning is in ``docs/kinematics.m
   PPx turns each roller about its contact normal and the ball about X_G with no coupling
   (Table II marks PPx R_X pure); with the pivot axes tilted the same motion couples a T_Y of
   R·sin(theta_A) per unit R_X.
-- ``d3 = 100 mm``: finger 3 closes on a ball held by fingers 1 and 2 with its proximal joint
-  near the same nominal angle.
+- ``d3 = d1 = b + r + R = 55 mm``: in VVV all three rollers are then exactly vertical at
+  proximal angle 0 with the ball centre on all pivot axes; any tilt of a V roller gives its
+  contact normal a vertical component and R_Z a spin about it, which a soft contact forbids
+  (see docs/kinematics.md).
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ class LinkInertia:
 class HandParams:
     """Dimensions of the hand (Table III symbols), in metres."""
 
-    d: dict[int, float] = field(default_factory=lambda: {1: 0.055, 2: 0.055, 3: 0.100})
+    d: dict[int, float] = field(default_factory=lambda: {1: 0.055, 2: 0.055, 3: 0.055})
     a: float = 0.090  # [m] proximal axis → pivot axis, along Z_A
     b: float = 0.0125  # [m] pivot → roller centre, along X_B
     c: float = 0.0  # [m] pivot → roller centre, along Y_B (see module docstring)

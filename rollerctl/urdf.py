@@ -26,24 +26,20 @@ def finger_base_xyz(params: HandParams, finger: int) -> tuple[float, float, floa
 
 
 def _f(x: float) -> str:
-    return f"{x:.9g}"
+    return f"{x:.17g}"
 
 
 def _box_inertia(m: float, sx: float, sy: float, sz: float) -> str:
     ixx = m * (sy**2 + sz**2) / 12.0
     iyy = m * (sx**2 + sz**2) / 12.0
     izz = m * (sx**2 + sy**2) / 12.0
-    return (
-        f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>'
-    )
+    return f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/>'
 
 
 def _cylinder_inertia(m: float, radius: float, length: float) -> str:
     ixx = m * (3.0 * radius**2 + length**2) / 12.0
     izz = m * radius**2 / 2.0
-    return (
-        f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(ixx)}" iyz="0" izz="{_f(izz)}"/>'
-    )
+    return f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(ixx)}" iyz="0" izz="{_f(izz)}"/>'
 
 
 def _box_link(name: str, mass: float, size: tuple[float, float, float], xyz: tuple, rgba: str):
@@ -80,7 +76,9 @@ def generate(params: HandParams = HAND) -> str:
         yaw = FINGER_YAW_RAD[i]
         piv = PIVOT[i]
         parts.append(
-            _box_link(f"link_A{i}", p.proximal_mass_kg, (w, w, p.a), (0.0, 0.0, p.a / 2), "0.8 0.8 0.82 1")
+            _box_link(
+                f"link_A{i}", p.proximal_mass_kg, (w, w, p.a), (0.0, 0.0, p.a / 2), "0.8 0.8 0.82 1"
+            )
         )
         parts.append(
             f"""  <joint name="{joint_name("proximal", i)}" type="revolute">
@@ -93,7 +91,13 @@ def generate(params: HandParams = HAND) -> str:
 """
         )
         parts.append(
-            _box_link(f"link_B{i}", p.pivot_mass_kg, (w, 0.6 * w, 0.6 * w), (p.b / 2, 0.0, 0.0), "0.3 0.45 0.8 1")
+            _box_link(
+                f"link_B{i}",
+                p.pivot_mass_kg,
+                (w, 0.6 * w, 0.6 * w),
+                (p.b / 2, 0.0, 0.0),
+                "0.3 0.45 0.8 1",
+            )
         )
         parts.append(
             f"""  <joint name="{joint_name("pivot", i)}" type="revolute">

@@ -3,124 +3,124 @@
 <!-- Frames as the paper's Table III; limits cited in rollerctl/params.py. -->
 <robot name="roller_grasper">
   <link name="palm">
-    <inertial><origin xyz="0 0 -0.01" rpy="0 0 0"/><mass value="0.5"/><inertia ixx="0.00108333333" ixy="0" ixz="0" iyy="0.00108333333" iyz="0" izz="0.00213333333"/></inertial>
+    <inertial><origin xyz="0 0 -0.01" rpy="0 0 0"/><mass value="0.5"/><inertia ixx="0.0010833333333333335" ixy="0" ixz="0" iyy="0.0010833333333333335" iyz="0" izz="0.0021333333333333334"/></inertial>
     <visual><origin xyz="0 0.02 -0.025" rpy="0 0 0"/><geometry><box size="0.16 0.16 0.01"/></geometry>
       <material name="palm_mat"><color rgba="0.25 0.25 0.28 1"/></material></visual>
     <collision><origin xyz="0 0.02 -0.025" rpy="0 0 0"/><geometry><box size="0.16 0.16 0.01"/></geometry></collision>
   </link>
   <link name="link_A1">
-    <inertial><origin xyz="0 0 0.045" rpy="0 0 0"/><mass value="0.04"/><inertia ixx="2.83333333e-05" ixy="0" ixz="0" iyy="2.83333333e-05" iyz="0" izz="2.66666667e-06"/></inertial>
-    <visual><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.09"/></geometry>
+    <inertial><origin xyz="0 0 0.044999999999999998" rpy="0 0 0"/><mass value="0.040000000000000001"/><inertia ixx="2.8333333333333332e-05" ixy="0" ixz="0" iyy="2.8333333333333332e-05" iyz="0" izz="2.6666666666666673e-06"/></inertial>
+    <visual><origin xyz="0 0 0.044999999999999998" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.089999999999999997"/></geometry>
       <material name="link_A1_mat"><color rgba="0.8 0.8 0.82 1"/></material></visual>
   </link>
   <joint name="proximal_1" type="revolute">
     <parent link="palm"/><child link="link_A1"/>
     <origin xyz="-0.055 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="1.04719755" velocity="4.81710874" effort="4.1"/>
+    <limit lower="-0.52359877559829882" upper="1.0471975511965976" velocity="4.8171087355043491" effort="4.0999999999999996"/>
     <dynamics damping="0.05" friction="0.0"/>
   </joint>
   <link name="link_B1">
-    <inertial><origin xyz="0.00625 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
-    <visual><origin xyz="0.00625 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
+    <inertial><origin xyz="0.0062500000000000003 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.7999999999999996e-07" ixy="0" ixz="0" iyy="9.0666666666666674e-07" iyz="0" izz="9.0666666666666674e-07"/></inertial>
+    <visual><origin xyz="0.0062500000000000003 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
       <material name="link_B1_mat"><color rgba="0.3 0.45 0.8 1"/></material></visual>
   </link>
   <joint name="pivot_1" type="revolute">
     <parent link="link_A1"/><child link="link_B1"/>
-    <origin xyz="0 0 0.09" rpy="0 0 0"/>
+    <origin xyz="0 0 0.089999999999999997" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="0" upper="1.57079633" velocity="9.51997774" effort="0.4903325"/>
+    <limit lower="0" upper="1.5707963267948966" velocity="9.519977738150887" effort="0.49033249999999995"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="link_C1">
-    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.015"/><inertia ixx="2.5859375e-06" ixy="0" ixz="0" iyy="2.5859375e-06" iyz="0" izz="1.171875e-06"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry>
+    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.014999999999999999"/><inertia ixx="2.5859375000000006e-06" ixy="0" ixz="0" iyy="2.5859375000000006e-06" iyz="0" izz="1.1718750000000001e-06"/></inertial>
+    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.012500000000000001" length="0.040000000000000001"/></geometry>
       <material name="link_C1_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
-    <visual><origin xyz="0.00875 0 0" rpy="0 0 0"/><geometry><box size="0.0075 0.003 0.0408"/></geometry>
+    <visual><origin xyz="0.0087499999999999991 0 0" rpy="0 0 0"/><geometry><box size="0.0074999999999999997 0.003 0.040800000000000003"/></geometry>
       <material name="link_C1_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
-    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.012500000000000001" length="0.040000000000000001"/></geometry></collision>
   </link>
   <joint name="roller_1" type="continuous">
     <parent link="link_B1"/><child link="link_C1"/>
-    <origin xyz="0.0125 0 0" rpy="0 0 0"/>
+    <origin xyz="0.012500000000000001 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit velocity="10" effort="0.2157463"/>
     <dynamics damping="0.001" friction="0.0"/>
   </joint>
   <link name="link_A2">
-    <inertial><origin xyz="0 0 0.045" rpy="0 0 0"/><mass value="0.04"/><inertia ixx="2.83333333e-05" ixy="0" ixz="0" iyy="2.83333333e-05" iyz="0" izz="2.66666667e-06"/></inertial>
-    <visual><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.09"/></geometry>
+    <inertial><origin xyz="0 0 0.044999999999999998" rpy="0 0 0"/><mass value="0.040000000000000001"/><inertia ixx="2.8333333333333332e-05" ixy="0" ixz="0" iyy="2.8333333333333332e-05" iyz="0" izz="2.6666666666666673e-06"/></inertial>
+    <visual><origin xyz="0 0 0.044999999999999998" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.089999999999999997"/></geometry>
       <material name="link_A2_mat"><color rgba="0.8 0.8 0.82 1"/></material></visual>
   </link>
   <joint name="proximal_2" type="revolute">
     <parent link="palm"/><child link="link_A2"/>
-    <origin xyz="0.055 0 0" rpy="0 0 3.14159265"/>
+    <origin xyz="0.055 0 0" rpy="0 0 3.1415926535897931"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="1.04719755" velocity="4.81710874" effort="4.1"/>
+    <limit lower="-0.52359877559829882" upper="1.0471975511965976" velocity="4.8171087355043491" effort="4.0999999999999996"/>
     <dynamics damping="0.05" friction="0.0"/>
   </joint>
   <link name="link_B2">
-    <inertial><origin xyz="0.00625 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
-    <visual><origin xyz="0.00625 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
+    <inertial><origin xyz="0.0062500000000000003 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.7999999999999996e-07" ixy="0" ixz="0" iyy="9.0666666666666674e-07" iyz="0" izz="9.0666666666666674e-07"/></inertial>
+    <visual><origin xyz="0.0062500000000000003 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
       <material name="link_B2_mat"><color rgba="0.3 0.45 0.8 1"/></material></visual>
   </link>
   <joint name="pivot_2" type="revolute">
     <parent link="link_A2"/><child link="link_B2"/>
-    <origin xyz="0 0 0.09" rpy="0 0 0"/>
+    <origin xyz="0 0 0.089999999999999997" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-1.57079633" upper="0" velocity="9.51997774" effort="0.4903325"/>
+    <limit lower="-1.5707963267948966" upper="0" velocity="9.519977738150887" effort="0.49033249999999995"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="link_C2">
-    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.015"/><inertia ixx="2.5859375e-06" ixy="0" ixz="0" iyy="2.5859375e-06" iyz="0" izz="1.171875e-06"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry>
+    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.014999999999999999"/><inertia ixx="2.5859375000000006e-06" ixy="0" ixz="0" iyy="2.5859375000000006e-06" iyz="0" izz="1.1718750000000001e-06"/></inertial>
+    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.012500000000000001" length="0.040000000000000001"/></geometry>
       <material name="link_C2_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
-    <visual><origin xyz="0.00875 0 0" rpy="0 0 0"/><geometry><box size="0.0075 0.003 0.0408"/></geometry>
+    <visual><origin xyz="0.0087499999999999991 0 0" rpy="0 0 0"/><geometry><box size="0.0074999999999999997 0.003 0.040800000000000003"/></geometry>
       <material name="link_C2_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
-    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.012500000000000001" length="0.040000000000000001"/></geometry></collision>
   </link>
   <joint name="roller_2" type="continuous">
     <parent link="link_B2"/><child link="link_C2"/>
-    <origin xyz="0.0125 0 0" rpy="0 0 0"/>
+    <origin xyz="0.012500000000000001 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit velocity="10" effort="0.2157463"/>
     <dynamics damping="0.001" friction="0.0"/>
   </joint>
   <link name="link_A3">
-    <inertial><origin xyz="0 0 0.045" rpy="0 0 0"/><mass value="0.04"/><inertia ixx="2.83333333e-05" ixy="0" ixz="0" iyy="2.83333333e-05" iyz="0" izz="2.66666667e-06"/></inertial>
-    <visual><origin xyz="0 0 0.045" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.09"/></geometry>
+    <inertial><origin xyz="0 0 0.044999999999999998" rpy="0 0 0"/><mass value="0.040000000000000001"/><inertia ixx="2.8333333333333332e-05" ixy="0" ixz="0" iyy="2.8333333333333332e-05" iyz="0" izz="2.6666666666666673e-06"/></inertial>
+    <visual><origin xyz="0 0 0.044999999999999998" rpy="0 0 0"/><geometry><box size="0.02 0.02 0.089999999999999997"/></geometry>
       <material name="link_A3_mat"><color rgba="0.8 0.8 0.82 1"/></material></visual>
   </link>
   <joint name="proximal_3" type="revolute">
     <parent link="palm"/><child link="link_A3"/>
-    <origin xyz="0 0.1 0" rpy="0 0 -1.57079633"/>
+    <origin xyz="0 0.055 0" rpy="0 0 -1.5707963267948966"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.523598776" upper="1.04719755" velocity="4.81710874" effort="4.1"/>
+    <limit lower="-0.52359877559829882" upper="1.0471975511965976" velocity="4.8171087355043491" effort="4.0999999999999996"/>
     <dynamics damping="0.05" friction="0.0"/>
   </joint>
   <link name="link_B3">
-    <inertial><origin xyz="0.00625 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.8e-07" ixy="0" ixz="0" iyy="9.06666667e-07" iyz="0" izz="9.06666667e-07"/></inertial>
-    <visual><origin xyz="0.00625 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
+    <inertial><origin xyz="0.0062500000000000003 0 0" rpy="0 0 0"/><mass value="0.02"/><inertia ixx="4.7999999999999996e-07" ixy="0" ixz="0" iyy="9.0666666666666674e-07" iyz="0" izz="9.0666666666666674e-07"/></inertial>
+    <visual><origin xyz="0.0062500000000000003 0 0" rpy="0 0 0"/><geometry><box size="0.02 0.012 0.012"/></geometry>
       <material name="link_B3_mat"><color rgba="0.3 0.45 0.8 1"/></material></visual>
   </link>
   <joint name="pivot_3" type="revolute">
     <parent link="link_A3"/><child link="link_B3"/>
-    <origin xyz="0 0 0.09" rpy="0 0 0"/>
+    <origin xyz="0 0 0.089999999999999997" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="0" upper="1.57079633" velocity="9.51997774" effort="0.4903325"/>
+    <limit lower="0" upper="1.5707963267948966" velocity="9.519977738150887" effort="0.49033249999999995"/>
     <dynamics damping="0.01" friction="0.0"/>
   </joint>
   <link name="link_C3">
-    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.015"/><inertia ixx="2.5859375e-06" ixy="0" ixz="0" iyy="2.5859375e-06" iyz="0" izz="1.171875e-06"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry>
+    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.014999999999999999"/><inertia ixx="2.5859375000000006e-06" ixy="0" ixz="0" iyy="2.5859375000000006e-06" iyz="0" izz="1.1718750000000001e-06"/></inertial>
+    <visual><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.012500000000000001" length="0.040000000000000001"/></geometry>
       <material name="link_C3_mat"><color rgba="0.1 0.1 0.1 1"/></material></visual>
-    <visual><origin xyz="0.00875 0 0" rpy="0 0 0"/><geometry><box size="0.0075 0.003 0.0408"/></geometry>
+    <visual><origin xyz="0.0087499999999999991 0 0" rpy="0 0 0"/><geometry><box size="0.0074999999999999997 0.003 0.040800000000000003"/></geometry>
       <material name="link_C3_stripe"><color rgba="0.95 0.6 0.1 1"/></material></visual>
-    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.0125" length="0.04"/></geometry></collision>
+    <collision><origin xyz="0 0 0" rpy="0 0 0"/><geometry><cylinder radius="0.012500000000000001" length="0.040000000000000001"/></geometry></collision>
   </link>
   <joint name="roller_3" type="continuous">
     <parent link="link_B3"/><child link="link_C3"/>
-    <origin xyz="0.0125 0 0" rpy="0 0 0"/>
+    <origin xyz="0.012500000000000001 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit velocity="10" effort="0.2157463"/>
     <dynamics damping="0.001" friction="0.0"/>

@@ -1,0 +1,234 @@
+"""Reachable-twist analysis: Table II derived from the model (``rollerctl analyze dof``).
+
+For a configuration at a representative grasp, the object twists ν (of the centre, in G)
+that its joints can produce without slip are those for which some joint rate θ̇ = E u in
+the configuration's joint basis E satisfies ``J_h E u = Gᵀ ν``: the ν-part of the null
+space of ``[J_h E, −Gᵀ]``. An axis e_k is ``pure`` when e_k itself lies in that subspace,
+``coupled`` when some reachable twist has a component along e_k but e_k alone is not
+reachable, ``none`` otherwise. Couplings name the other axes the least-norm reachable
+twist with a unit e_k component carries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollerctl.configurations import (
+    MODES,
+    Configuration,
+    Grasp,
+    configuration,
+    nominal_grasp,
+    nominal_grasp_with,
+)
+from rollerctl.contact import Sphere, contacts, pose_from_position
+from rollerctl.grasp import ContactType, build_grasp
+from rollerctl.model import HandModel, index_of
+from rollerctl.params import NOMINAL_SPHERE, joint_name
+
+AXES: tuple[str, ...] = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+
+#: Table II of the paper: axis -> "pure", or "coupled:<axis>" (subscript of the ✓).
+PAPER_TABLE_II: dict[str, dict[str, str]] = {
+    "HHx": {"TX": "pure", "TZ": "pure", "RY": "pure"},
+    "VVx": {"TX": "coupled:RY", "TY": "pure", "RY": "coupled:TX", "RZ": "pure"},
+    "PPx": {"RX": "pure"},
+    "VVH": {"TY": "pure", "TZ": "coupled:RX", "RX": "coupled:TZ"},
+    "VVV": {"TY": "pure", "RZ": "pure"},
+    "HHH": {"TZ": "pure"},
+}
+
+#: Where the model is expected to differ from the paper, and why (docs/kinematics.md).
+EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
+    ("VVV", "TY"): "finger 3 must retreat along Y; its proximal arc lifts its contact by "
+    "(b + r)/a per unit retreat, which only an R_X could absorb, and the soft contacts of "
+    "fingers 1 and 2 forbid R_X (spin about their X normals). Pure with finger 3 as a "
+    "support (variant below)",
+    ("VVH", "TY"): "contacts 1 and 2 lie off the X axis (Fig. 5 pose), so a Y translation "
+    "has a normal part at them; the proximal arcs that supply it lift the contacts, coupling "
+    "T_Z and R_X. Pure at the on-axis pose (variant below)",
+}
+
+_TOL = 1e-7
+
+
+@dataclass(frozen=True)
+class AxisResult:
+    """Classification of one axis: kind, and the axes it couples with."""
+
+    kind: str  # "pure" | "coupled" | "none"
+    coupled_with: tuple[str, ...] = ()
+
+
+def joint_basis(config: Configuration) -> np.ndarray:
+    """Columns: the joint-rate directions the configuration uses (9×k).
+
+    H and V fingers: one column per proximal and roller joint. P fingers: one column that
+    moves every P pivot at the same rate toward H (finger 2's H is negative: mirrored).
+    """
+    cols: list[np.ndarray] = []
+    sync = np.zeros(9)
+    for i in config.used:
+        if config.roles[i] == "P":
+            sign = -1.0 if i == 2 else 1.0
+            sync[index_of(joint_name("pivot", i))] = sign
+        else:
+            for kind in ("proximal", "roller"):
+                col = np.zeros(9)
+                col[index_of(joint_name(kind, i))] = 1.0
+                cols.append(col)
+    if np.any(sync):
+        cols.append(sync)
+    return np.column_stack(cols)
+
+
+def reachable_twists(
+    name: str,
+    model: HandModel | None = None,
+    radius: float = NOMINAL_SPHERE.radius,
+    grasp: Grasp | None = None,
+    types: dict[int, ContactType] | None = None,
+) -> np.ndarray:
+    """Orthonormal basis (6×k) of the object twists the configuration produces at its grasp.
+
+    The grasp defaults to the configuration's nominal grasp (for VVH: the ball displaced
+    along Y by finger 3, as in Fig. 5), the contact types to the configuration's.
+    """
+    model = model or HandModel()
+    config = configuration(name)
+    grasp = grasp or nominal_grasp(name, radius, model=model)
+    pose = pose_from_position(grasp.object_position_G)
+    cs = contacts(model, grasp.q, Sphere(radius), pose)
+    gm = build_grasp(model, cs, types or config.contact_types(), grasp.object_position_G)
+    e = joint_basis(config)
+    a = np.hstack((gm.J_h @ e, -gm.G_T))
+    _, s, vt = np.linalg.svd(a)
+    rank = int(np.sum(s > _TOL * max(1.0, s[0])))
+    null = vt[rank:].T  # (k + 6) × (n - rank)
+    nu = null[e.shape[1] :]
+    if nu.size == 0:
+        return np.zeros((6, 0))
+    u, sv, _ = np.linalg.svd(nu, full_matrices=False)
+    return u[:, sv > _TOL]
+
+
+def classify(basis: np.ndarray) -> dict[str, AxisResult]:
+    """Per-axis classification of a reachable-twist subspace (columns orthonormal)."""
+    out: dict[str, AxisResult] = {}
+    for k, axis in enumerate(AXES):
+        e = np.zeros(6)
+        e[k] = 1.0
+        proj = basis @ (basis.T @ e) if basis.size else np.zeros(6)
+        if np.linalg.norm(proj) < 1e-7:
+            out[axis] = AxisResult("none")
+        elif np.linalg.norm(proj - e) < 1e-7:
+            out[axis] = AxisResult("pure")
+        else:
+            twist = proj / proj[k]  # least-norm reachable twist with unit e_k component
+            others = tuple(AXES[j] for j in range(6) if j != k and abs(twist[j]) > 1e-6)
+            out[axis] = AxisResult("coupled", others)
+    return out
+
+
+def dof_table(
+    model: HandModel | None = None, radius: float = NOMINAL_SPHERE.radius
+) -> dict[str, dict[str, AxisResult]]:
+    """The model's Table II: configuration -> axis -> classification."""
+    model = model or HandModel()
+    return {name: classify(reachable_twists(name, model, radius)) for name in MODES}
+
+
+def variants(model: HandModel | None = None, radius: float = NOMINAL_SPHERE.radius):
+    """The stated changes that recover the paper's two pure T_Y: name -> classification.
+
+    - VVV with finger 3 as a support contact (it stabilises, as in Fig. 5);
+    - VVH at the on-axis pose (ball centred on the X axis, finger 3 just touching).
+    """
+    model = model or HandModel()
+    vvv = configuration("VVV")
+    support3 = {1: ContactType.SOFT, 2: ContactType.SOFT, 3: ContactType.SUPPORT}
+    on_axis = nominal_grasp_with(
+        "VVH",
+        radius,
+        model,
+        free=("z", "p12", "p3"),
+        conditions=("gap1", "gap3", "axial1"),
+        fixed={"y": 0.0},
+    )
+    del vvv
+    return {
+        "VVV, finger 3 support": classify(reachable_twists("VVV", model, radius, types=support3)),
+        "VVH, ball on the X axis": classify(reachable_twists("VVH", model, radius, grasp=on_axis)),
+    }
+
+
+def paper_kind(name: str, axis: str) -> str:
+    """The paper's entry reduced to its kind: pure / coupled / none."""
+    entry = PAPER_TABLE_II[name].get(axis)
+    return "none" if entry is None else entry.split(":")[0]
+
+
+def _cell(result: AxisResult) -> str:
+    if result.kind == "pure":
+        return "✓"
+    if result.kind == "coupled":
+        return "✓" + "".join(result.coupled_with)
+    return "·"
+
+
+def _paper_cell(name: str, axis: str) -> str:
+    entry = PAPER_TABLE_II[name].get(axis)
+    if entry is None:
+        return "·"
+    return "✓" if entry == "pure" else "✓" + entry.split(":")[1]
+
+
+def render_table(table: dict[str, dict[str, AxisResult]]) -> str:
+    """Model and paper side by side; ``*`` marks every cell whose kind differs."""
+    head = "config | " + " ".join(f"{a:^10}" for a in AXES)
+    lines = ["model vs paper (model/paper per cell, * = differs)", head, "-" * len(head)]
+    diffs = []
+    for name in MODES:
+        cells = []
+        for axis in AXES:
+            m, p = _cell(table[name][axis]), _paper_cell(name, axis)
+            mark = "*" if table[name][axis].kind != paper_kind(name, axis) else " "
+            cells.append(f"{m + '/' + p + mark:^10}")
+            if mark == "*":
+                why = EXPECTED_DIFFERENCES.get((name, axis), "see docs/kinematics.md")
+                diffs.append(
+                    f"  * {name} {axis}: model {table[name][axis].kind}, paper "
+                    f"{paper_kind(name, axis)} — {why}"
+                )
+        lines.append(f"{name:<6} | " + " ".join(cells))
+    lines.append("")
+    lines += (
+        ["differences:", *diffs] if diffs else ["no differences: the model reproduces Table II"]
+    )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``rollerctl analyze dof [--json] [--radius M]``."""
+    parser = argparse.ArgumentParser(prog="rollerctl analyze", description=__doc__.splitlines()[0])
+    parser.add_argument("what", choices=["dof"], help="dof: reachable object twists (Table II)")
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+    parser.add_argument("--radius", type=float, default=NOMINAL_SPHERE.radius, help="sphere R [m]")
+    args = parser.parse_args(argv)
+    table = dof_table(radius=args.radius)
+    if args.json:
+        out = {"configs": {n: {a: table[n][a].kind for a in AXES} for n in MODES}}
+        json.dump(out, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(render_table(table))
+        print("\nstated changes that recover the paper's entries:")
+        for label, res in variants(radius=args.radius).items():
+            cells = " ".join(f"{a}:{_cell(res[a])}" for a in AXES)
+            print(f"  {label:<26} {cells}")
+    return 0
