@@ -22,7 +22,9 @@ Public API:
 - :class:`Latest`: a subscriber callback that decodes into one message type and keeps the
   latest valid sample with its local receive time (``time.monotonic()``); rejects are counted
   in a :class:`rollerctl.messages.RejectCounter`. Never blocks the Zenoh thread.
-  ``subscribe_latest(session, key, MsgType, rejects) -> Latest``.
+  ``get()``, ``get_with_time()``, ``get_fresh(max_age_s)`` (None when stale), ``age_s()``,
+  ``wait(timeout_s)``; ``subscribe_latest(session, key, MsgType, rejects) -> (Latest,
+  Subscriber)``.
 - :class:`LatestByKey`: the same per key expression (for wildcards such as ``status_all``).
 - :class:`Node`: context manager for a service process: session, liveliness token
   ``{p}/alive/{component}``, ``{p}/status/{component}`` at ~2 Hz from a status provider,
@@ -362,6 +364,15 @@ class Latest(Generic[M]):
                 return float("inf")
             t = self._time_s
         return (time.monotonic() if now_s is None else now_s) - t
+
+    def get_fresh(self, max_age_s: float, now_s: float | None = None) -> M | None:
+        """The latest message if it arrived at most ``max_age_s`` ago, else None (stale)."""
+        with self._lock:
+            msg, t = self._msg, self._time_s
+        if msg is None:
+            return None
+        now = time.monotonic() if now_s is None else now_s
+        return msg if now - t <= max_age_s else None
 
     def wait(self, timeout_s: float, newer_than: int = 0) -> M | None:
         """Block (not in a Zenoh callback!) until ``received > newer_than``, or timeout.

@@ -29,6 +29,7 @@ from rollerctl.transport import (
     alive_components,
     config_from_args,
     make_config,
+    publish,
     subscribe_latest,
     wait_alive,
 )
@@ -146,6 +147,8 @@ def test_latest_across_two_sessions_keeps_last_valid(zenoh_hub: ZenohHub) -> Non
     assert latest.rejects.counts() == {"malformed_json": 1, "unknown_joint": 1}
     got, t_s = latest.get_with_time()
     assert got == msg and 0.0 <= time.monotonic() - t_s < TIMEOUT_S
+    assert latest.get_fresh(0.1, now_s=t_s + 0.05) == msg
+    assert latest.get_fresh(0.1, now_s=t_s + 0.2) is None
 
 
 def test_latest_by_key_separates_components(zenoh_hub: ZenohHub) -> None:
@@ -259,3 +262,6 @@ def test_twist_message_type_over_zenoh(zenoh_hub: ZenohHub) -> None:
         assert pub.wait_matching(TIMEOUT_S)
         pub.put(sent)
         assert latest.wait(TIMEOUT_S) == sent
+        again = Twist(linear=[0.0, 0.0, 0.01], angular=[0.0, 0.0, 0.0])
+        publish(peer, keys.cmd_twist, again)
+        assert latest.wait(TIMEOUT_S, newer_than=1) == again
