@@ -2,27 +2,17 @@
 
 Every payload on the wire is a JSON object (UTF-8). One :mod:`msgspec` struct per payload:
 
-===================  =============================================  ==========================
-struct               keys                                           fields
-===================  =============================================  ==========================
-:class:`Twist`       ``cmd/twist``                                  ``linear[3]`` [m/s],
-                                                                    ``angular[3]`` [rad/s],
-                                                                    ``stamp`` [s]
-:class:`ModeCommand` ``cmd/mode``                                   ``mode`` in :data:`MODES`
-:class:`JointCommand` ``cmd/joints``                                ``name[]``, ``position[]``
-:class:`JointState`  ``state/joints``                               [rad], ``velocity[]``
-                                                                    [rad/s], ``effort[]``,
-                                                                    ``stamp``
-:class:`ObjectState` ``state/object``, ``sim/object``,              ``position[3]`` [m],
-                     ``state/object_measured``                      ``orientation[4]`` xyzw,
-                                                                    ``linear[3]``,
-                                                                    ``angular[3]``,
-                                                                    ``source``, ``stamp``
-:class:`Status`      ``status/{component}``                         ``component``, ``state`` in
-                                                                    :data:`STATES`,
-                                                                    ``detail``, ``counters``,
-                                                                    ``stamp``
-===================  =============================================  ==========================
+- :class:`Twist` (``cmd/twist``): ``linear[3]`` [m/s], ``angular[3]`` [rad/s], ``stamp`` [s];
+  desired twist of the object's centre in the palm frame G. ``Twist.zero()`` stops.
+- :class:`ModeCommand` (``cmd/mode``): ``mode`` in :data:`MODES`.
+- :class:`JointCommand` (``cmd/joints``) and :class:`JointState` (``state/joints``):
+  ``name[]``, ``position[]`` [rad], ``velocity[]`` [rad/s], ``effort[]``, ``stamp``;
+  ``as_dict() -> {name: (position, velocity, effort)}``.
+- :class:`ObjectState` (``state/object``, ``sim/object``, ``state/object_measured``):
+  ``position[3]`` [m], ``orientation[4]`` unit quaternion x-y-z-w, ``linear[3]`` [m/s],
+  ``angular[3]`` [rad/s], ``source`` (``odometry``/``feedback``/``sim``/sensor), ``stamp``.
+- :class:`Status` (``status/{component}``): ``component``, ``state`` in :data:`STATES`,
+  ``detail``, ``counters{str: number}``, ``stamp``.
 
 Public API:
 

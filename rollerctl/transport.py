@@ -619,6 +619,10 @@ class Node:
         self._declared.append(sub)
         return sub
 
+    def wait_alive(self, components: Iterable[str], timeout_s: float) -> None:
+        """:func:`wait_alive` on this node's session and prefix (raises NotAliveError)."""
+        wait_alive(self._session(), self.keys, components, timeout_s)
+
     def status_message(
         self, state: str = "ok", detail: str = "", counters: dict[str, float] | None = None
     ) -> Status:
