@@ -167,6 +167,48 @@ def variants(model: HandModel | None = None, radius: float = NOMINAL_SPHERE.radi
     }
 
 
+def render_configurations(out_dir: str, radius: float = NOMINAL_SPHERE.radius) -> list[str]:
+    """Render the nominal grasp of every configuration (PyBullet TinyRenderer) to PNGs.
+
+    Writes ``config_<name>.png`` per configuration and ``configurations.png``, a 3×2 sheet.
+    """
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.image as mpimg
+    import matplotlib.pyplot as plt
+
+    from sim.snapshot import render_png
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    model = HandModel()
+    paths = []
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.4))
+    for ax, name in zip(axes.ravel(), MODES, strict=True):
+        grasp = nominal_grasp(name, radius, model=model)
+        path = out / f"config_{name}.png"
+        render_png(
+            grasp.q_by_name,
+            (grasp.object_position_G, grasp.object_orientation_xyzw),
+            path,
+            width=400,
+            height=300,
+        )
+        paths.append(str(path))
+        ax.imshow(mpimg.imread(path))
+        ax.set_title(name)
+        ax.axis("off")
+    fig.tight_layout()
+    sheet = out / "configurations.png"
+    fig.savefig(sheet, dpi=80)
+    plt.close(fig)
+    paths.append(str(sheet))
+    return paths
+
+
 def paper_kind(name: str, axis: str) -> str:
     """The paper's entry reduced to its kind: pure / coupled / none."""
     entry = PAPER_TABLE_II[name].get(axis)
@@ -216,10 +258,19 @@ def render_table(table: dict[str, dict[str, AxisResult]]) -> str:
 def main(argv: list[str] | None = None) -> int:
     """``rollerctl analyze dof [--json] [--radius M]``."""
     parser = argparse.ArgumentParser(prog="rollerctl analyze", description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=["dof"], help="dof: reachable object twists (Table II)")
+    parser.add_argument(
+        "what",
+        choices=["dof", "figures"],
+        help="dof: reachable object twists (Table II); figures: render each nominal grasp",
+    )
+    parser.add_argument("--out", default="docs/img", help="figures: output folder")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.add_argument("--radius", type=float, default=NOMINAL_SPHERE.radius, help="sphere R [m]")
     args = parser.parse_args(argv)
+    if args.what == "figures":
+        for path in render_configurations(args.out, args.radius):
+            print(f"wrote {path}")
+        return 0
     table = dof_table(radius=args.radius)
     if args.json:
         out = {"configs": {n: {a: table[n][a].kind for a in AXES} for n in MODES}}
