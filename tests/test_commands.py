@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import signal
 import subprocess
 import sys
 import threading
@@ -175,3 +176,42 @@ def test_monitor_once_shows_joints_status_and_object(zenoh_hub: ZenohHub) -> Non
     sim_row = next(line for line in out.splitlines() if "│ sim " in line and "yes" in line)
     assert "degraded" in sim_row and "[slow] tick" in sim_row and "steps=42" in sim_row
     assert "+123.0" in out  # object z in mm
+
+
+def test_twist_interrupted_still_sends_zero(zenoh_hub: ZenohHub) -> None:
+    """SIGINT during `rollerctl twist` ends the stream early with a zero twist, exit 0."""
+    keys = Keys()
+    latest, _sub = subscribe_latest(zenoh_hub.session, keys.cmd_twist, Twist)
+    token = zenoh_hub.session.liveliness().declare_token(keys.alive("controller"))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "rollerctl.cli",
+            "twist",
+            "--angular",
+            "0",
+            "0",
+            "1",
+            "--duration",
+            "60",
+            *zenoh_hub.args(),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert latest.wait(TIMEOUT_S) is not None
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=TIMEOUT_S)
+    finally:
+        token.undeclare()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    last = latest.get()
+    assert last is not None and last.angular == [0.0, 0.0, 0.0]
+    assert latest.received < 100  # stopped long before the 60 s duration (20 Hz)
