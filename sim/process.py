@@ -49,7 +49,7 @@ from sim.scene import (
 log = logging.getLogger("rollerctl.sim")
 
 COMPONENT = "sim"
-MAX_CATCH_UP_STEPS = 50  # beyond this lag [steps] the sim gives up real time (counted)
+MAX_CATCH_UP_STEPS = 200  # [steps] beyond this lag (a 0.2 s stall) the sim gives up real time
 
 
 def build_parser() -> argparse.ArgumentParser:
