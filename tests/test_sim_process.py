@@ -115,7 +115,7 @@ def test_sim_process_publishes_obeys_commands_and_stops_on_sigterm(tmp_path: Pat
 
         assert _wait_for(stopped, 1.0)
         assert _wait_for(lambda: status.get().counters.get("rejected_malformed_json", 0) >= 1, 2.0)
-        assert status.get().counters["holding"] == 1.0
+        assert _wait_for(lambda: status.get().counters["holding"] == 1.0, 2.0)
         assert 0.05 < truth.get().position[2] < 0.15  # still held
 
         # SIGTERM: orderly exit within 2 s, liveliness token gone.
