@@ -5,7 +5,7 @@ Operating Mode 5 (current-based position: the Goal Current is the grip-force lim
 Return Delay Time 0 (the servo answers at once instead of after 500 µs), Current Limit,
 position limits from the joint limits, the indirect mapping of
 :mod:`services.drivers.xm430` (one 6-byte write block: Goal Current + Goal Position; one
-11-byte read block: Hardware Error Status + Present Current/Velocity/Position), Goal
+12-byte read block: Hardware Error Status, Bus Watchdog, Present Current/Velocity/Position), Goal
 Position = Present Position, Torque on, Bus Watchdog armed last (so the servo stops by
 itself if the bridge goes silent).
 
@@ -35,6 +35,7 @@ from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
 log = logging.getLogger(__name__)
 PROTOCOL_VERSION = 2.0
 COMM_SUCCESS = dynamixel_sdk.COMM_SUCCESS
+SETUP_ATTEMPTS = 3  # tries of each set-up read/write before the servo is declared absent
 
 
 def usb_latency_timer_path(port: str) -> Path | None:
@@ -99,7 +100,10 @@ class DynamixelDriver(Driver):
             2: self._packet.write2ByteTxRx,
             4: self._packet.write4ByteTxRx,
         }[size]
-        result, error = write(self._port, dxl_id, address, value & ((1 << (8 * size)) - 1))
+        for attempt in range(SETUP_ATTEMPTS):  # setup only: a lost reply is retried
+            result, error = write(self._port, dxl_id, address, value & ((1 << (8 * size)) - 1))
+            if result == COMM_SUCCESS or attempt == SETUP_ATTEMPTS - 1:
+                break
         self._check(name, f"write @{address}", result, error)
 
     def _read(self, name: str, address: int, size: int) -> int:
@@ -109,7 +113,10 @@ class DynamixelDriver(Driver):
             2: self._packet.read2ByteTxRx,
             4: self._packet.read4ByteTxRx,
         }[size]
-        value, result, error = read(self._port, self._ids[name], address)
+        for attempt in range(SETUP_ATTEMPTS):
+            value, result, error = read(self._port, self._ids[name], address)
+            if result == COMM_SUCCESS or attempt == SETUP_ATTEMPTS - 1:
+                break
         self._check(name, f"read @{address}", result, error)
         return xm430.signed(value, size)
 
@@ -160,7 +167,10 @@ class DynamixelDriver(Driver):
     def _configure(self) -> None:
         assert self._packet is not None and self._port is not None
         for name, dxl_id in self._ids.items():
-            model, result, error = self._packet.ping(self._port, dxl_id)
+            for _ in range(SETUP_ATTEMPTS):
+                model, result, error = self._packet.ping(self._port, dxl_id)
+                if result == COMM_SUCCESS:
+                    break
             self._check(name, "ping", result, error)
             if model != xm430.MODEL_XM430_W350:
                 raise self._fault(f"{name} (id {dxl_id}) is model {model}, not XM430-W350", (name,))
@@ -300,9 +310,13 @@ class DynamixelDriver(Driver):
                     f"{','.join(xm430.hardware_error_names(hw_error))}",
                     (name,),
                 )
-            current = xm430.signed(get(dxl_id, xm430.READ_BLOCK + 1, 2), 2)
-            velocity = xm430.signed(get(dxl_id, xm430.READ_BLOCK + 3, 4), 4)
-            position = xm430.signed(get(dxl_id, xm430.READ_BLOCK + 7, 4), 4)
+            if get(dxl_id, xm430.READ_BLOCK + 1, 1) == xm430.BUS_WATCHDOG_TRIPPED:
+                raise self._fault(
+                    f"{name} (id {dxl_id}) bus watchdog tripped: goals were refused", (name,)
+                )
+            current = xm430.signed(get(dxl_id, xm430.READ_BLOCK + 2, 2), 2)
+            velocity = xm430.signed(get(dxl_id, xm430.READ_BLOCK + 4, 4), 4)
+            position = xm430.signed(get(dxl_id, xm430.READ_BLOCK + 8, 4), 4)
             torque_nm = current * xm430.CURRENT_UNIT_A * self.config.torque_constant_nm_per_a
             readings[name] = JointReading(
                 position_rad=joint.mapping.to_joint(xm430.pulse_to_rad(position)),

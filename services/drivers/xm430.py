@@ -49,10 +49,11 @@ HARDWARE_ERRORS = {
 # The bridge's indirect mapping: one contiguous block to write and one to read per tick.
 # Write block (6 bytes at INDIRECT_DATA_1): Goal Current (2) + Goal Position (4).
 WRITE_FIELDS = ((GOAL_CURRENT, 2), (GOAL_POSITION, 4))
-# Read block (11 bytes right after): Hardware Error Status (1) + Present Current (2) +
-# Present Velocity (4) + Present Position (4).
+# Read block (12 bytes right after): Hardware Error Status (1) + Bus Watchdog (1) +
+# Present Current (2) + Present Velocity (4) + Present Position (4).
 READ_FIELDS = (
     (HARDWARE_ERROR_STATUS, 1),
+    (BUS_WATCHDOG, 1),
     (PRESENT_CURRENT, 2),
     (PRESENT_VELOCITY, 4),
     (PRESENT_POSITION, 4),

@@ -12,7 +12,7 @@ HERE = Path(__file__).resolve().parent
 
 
 class EmulatorProcess:
-    """``python3 tests/emulators/<script> --link PATH ...``; ``command()`` returns its JSON reply."""
+    """``python3 tests/emulators/<script> --link PATH ...``; ``command()`` returns the reply."""
 
     def __init__(self, script: str, link_path: str, *args: str) -> None:
         self.link_path = link_path
@@ -59,3 +59,16 @@ class EmulatorProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def bridge_config_text(dxl_link: str, mcu_link: str, **bridge: float) -> str:
+    """A bridge TOML for the emulators: the shipped example with the pty links as ports."""
+    text = (HERE.parent.parent / "deploy" / "bridge.toml").read_text()
+    text = text.replace('"/dev/rollerctl-dxl"', json.dumps(dxl_link))
+    text = text.replace('"/dev/rollerctl-mcu"', json.dumps(mcu_link))
+    for key, value in bridge.items():
+        lines = [ln for ln in text.splitlines() if not ln.startswith(f"{key} =")]
+        index = lines.index("[bridge]") + 1
+        lines.insert(index, f"{key} = {value!r}")
+        text = "\n".join(lines) + "\n"
+    return text

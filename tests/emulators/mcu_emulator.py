@@ -53,6 +53,7 @@ class Firmware:
         self.roller_cmd_mrad_s = values
 
     def on_bytes(self, data: bytes, now: float) -> None:
+        """Feed received bytes through the frame receiver and apply valid commands."""
         for b in data:
             frame = self.rx.push(b)
             if frame is None:
@@ -85,6 +86,7 @@ class Firmware:
             self.flags |= FAULT_BAD_FRAME
 
     def tick(self, now: float, dt: float) -> None:
+        """Heartbeat watchdog and encoder integration over ``dt`` seconds."""
         if now - self.last_rx > self.heartbeat_timeout_s and not self.flags & FAULT_HEARTBEAT_LOST:
             self.flags |= FAULT_HEARTBEAT_LOST
             self.heartbeat_trips += 1
@@ -95,6 +97,7 @@ class Firmware:
             )
 
     def telemetry(self) -> bytes:
+        """The next telemetry frame."""
         self.tx_seq = (self.tx_seq + 1) & 0xFF
         counts = [round(c) for c in self.counts_f]
         return fw.build_telemetry(
@@ -108,6 +111,7 @@ class Firmware:
         )
 
     def state(self) -> dict:
+        """Firmware state for the control channel."""
         return {
             "pivot_mrad": self.pivot_mrad,
             "roller_cmd_mrad_s": self.roller_cmd_mrad_s,

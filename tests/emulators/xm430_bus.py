@@ -15,6 +15,7 @@ Usage: ``python3 tests/emulators/xm430_bus.py --link PATH --ids 1,2,3``; prints
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import math
 import os
@@ -22,6 +23,7 @@ import select
 import struct
 import sys
 import time
+from typing import ClassVar
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
@@ -83,7 +85,11 @@ def unstuff(data: bytes) -> bytes:
 class Servo:
     """One XM430: control table plus a simple current-limited position servo."""
 
-    RAM_DEFAULTS = {BUS_WATCHDOG: 0, TORQUE_ENABLE: 0, HARDWARE_ERROR_STATUS: 0}
+    RAM_DEFAULTS: ClassVar[dict[int, int]] = {
+        BUS_WATCHDOG: 0,
+        TORQUE_ENABLE: 0,
+        HARDWARE_ERROR_STATUS: 0,
+    }
 
     def __init__(self, dxl_id: int, initial_position: int = 2048) -> None:
         self.table = bytearray(TABLE_SIZE)
@@ -109,12 +115,15 @@ class Servo:
 
     @property
     def dxl_id(self) -> int:
+        """The servo's ID register."""
         return self.table[ID]
 
     def get(self, addr: int, size: int, signed: bool = False) -> int:
+        """Register value (little-endian)."""
         return int.from_bytes(self.table[addr : addr + size], "little", signed=signed)
 
     def set(self, addr: int, size: int, value: int, signed: bool = False) -> None:
+        """Set a register value (little-endian)."""
         self.table[addr : addr + size] = int(value).to_bytes(size, "little", signed=signed)
 
     def _resolve(self, addr: int) -> int:
@@ -124,6 +133,7 @@ class Servo:
         return addr
 
     def read(self, addr: int, length: int) -> tuple[int, bytes]:
+        """READ instruction: (error, data), through the indirect mapping."""
         if addr + length > TABLE_SIZE or length == 0:
             return ERR_ACCESS, b""
         return 0, bytes(self.table[self._resolve(a)] for a in range(addr, addr + length))
@@ -172,6 +182,7 @@ class Servo:
         return 0
 
     def reboot(self) -> None:
+        """REBOOT instruction (or a power cycle): RAM back to defaults."""
         for addr, value in self.RAM_DEFAULTS.items():
             self.set(addr, 1, value)
 
@@ -205,6 +216,7 @@ class Servo:
         self.set(PRESENT_CURRENT, 2, round(current_a / CURRENT_UNIT_A), signed=True)
 
     def state(self) -> dict:
+        """Register summary for the control channel."""
         return {
             "id": self.dxl_id,
             "operating_mode": self.get(OPERATING_MODE, 1),
@@ -238,8 +250,10 @@ class Bus:
         self.crc_errors = 0
         self.packets = 0
         self.by_instruction: dict[str, int] = {}
+        self.trace: collections.deque[str] = collections.deque(maxlen=40)
 
     def status(self, dxl_id: int, error: int, params: bytes = b"") -> None:
+        """Send a status packet (alert bit set while a hardware error is latched)."""
         servo = self.servos[dxl_id]
         if servo.get(HARDWARE_ERROR_STATUS, 1):
             error |= ALERT
@@ -258,6 +272,7 @@ class Bus:
         self.device.write(bytes(packet))
 
     def feed(self, data: bytes, now: float) -> None:
+        """Parse instruction packets out of the received bytes."""
         self.buffer += data
         buf = self.buffer
         while True:
@@ -282,12 +297,14 @@ class Bus:
             self.dispatch(packet[4], unstuff(packet[7:-2]), now)
 
     def dispatch(self, dxl_id: int, body: bytes, now: float) -> None:
+        """Execute one instruction packet."""
         inst, params = body[0], body[1:]
         self.by_instruction[hex(inst)] = self.by_instruction.get(hex(inst), 0) + 1
         live = {i: s for i, s in self.servos.items() if not s.silent}
         for servo in live.values():
             if dxl_id in (servo.dxl_id, BROADCAST):
                 servo.last_heard = now
+        self.trace.append(f"{now:.4f} id={dxl_id} inst={inst:#x} {params.hex()}")
         if inst == INST_SYNC_WRITE:
             addr, size = struct.unpack_from("<HH", params)
             for off in range(4, len(params), size + 1):
@@ -365,6 +382,7 @@ def main() -> int:
                     "crc_errors": bus.crc_errors,
                     "packets": bus.packets,
                     "by_instruction": bus.by_instruction,
+                    "trace": list(bus.trace),
                     "now": now,
                 }
             elif cmd[0] == "overload" and target:
