@@ -1,0 +1,715 @@
+"""The per-tick QP twist controller: no-slip, limit-safe, configuration-aware (pure, no I/O).
+
+One QP per tick over x = (θ̇ ∈ R⁹, ν ∈ R⁶) — joint rates and the object twist of its centre
+in G — (½ of) the objective
+
+    ‖W(ν − ν_d)‖² + ε‖θ̇‖² + w_slip‖support slip‖² + w_approach‖gap closing‖² + w_pivot‖pivot drive‖²
+
+subject to the hard equalities
+
+- no slip of the DRIVING contacts (soft finger: two tangential, one normal, one spin row),
+  ``J_h θ̇ − Gᵀ ν = b`` with ``b = 0`` on the tangential/spin rows and a bounded gap
+  correction ``k·gap/dt`` on the normal row (Baumgarte: integration drift cannot accumulate);
+- the normal row of a SUPPORT contact (contact kept, slip only penalised);
+- fixed joint rates: held pivots ``(target − θ)/dt``, unused fingers (proximal opening,
+  roller stopped), joints a configuration does not move (P fingers' proximal and roller);
+- PPx: the P pivots move in sync (finger 2's rate = −finger 1's);
+
+and the box ``max(−v, (q_min − q)/dt) ≤ θ̇ ≤ min(v, (q_max − q)/dt)`` (rollers: only ±v).
+
+:func:`build_problem` assembles the matrices (tests inspect them); :func:`solve_reference`
+solves one through qpsolvers; :class:`Controller` owns the hot path: one proxsuite dense QP
+allocated at construction with fixed dimensions (unused equality rows are zero rows),
+updated and solved warm-started each tick. Contact roles per configuration are the data in
+:data:`CONTROL_ROLES`, documented in ``docs/controller.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.configurations import (
+    H_PIVOT_RAD,
+    MODES,
+    Configuration,
+    configuration,
+)
+from rollerctl.contact import Contact, ObjectShape, Sphere
+from rollerctl.exceptions import ContactError, SolverError
+from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel
+from rollerctl.params import FINGERS, JOINT_NAMES, NOMINAL_SPHERE
+
+N_Q = 9  # joint rates θ̇
+N_NU = 6  # object twist ν = (v, ω) of the centre, in G
+N_X = N_Q + N_NU
+#: Upper bound of the equality rows: 9 fixed joints + 3 soft contacts × 4 + 1 sync row.
+N_EQ_MAX = N_Q + 3 * 4 + 1
+NU_BOUND = 10.0  # [m/s], [rad/s]: box on ν (far beyond anything the hand can do)
+
+
+class Role(Enum):
+    """What a finger does for the controller in a tick."""
+
+    DRIVE = "drive"  # soft-finger no-slip rows (linear + spin), hard
+    DRIVE_POINT = "drive_point"  # point contact with friction: linear rows hard, spin free
+    SUPPORT = "support"  # normal row hard (contact kept), tangential + spin slip penalised
+    APPROACH = "approach"  # joining in a transition: gap closed by a soft term
+    OPEN = "open"  # unused or leaving: proximal opened, roller stopped, pivot held
+
+
+_D, _P, _S, _O = Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT, Role.OPEN
+#: Contact roles for control, per configuration (data, not branches; docs/controller.md).
+#: Fingers 1 and 2 drive; finger 3, when used with them, is a support whose slip is
+#: penalised: it keeps contact and rolls along, and lets VVV produce T_Y (its proximal arc
+#: lifts its contact by (b + r)/a per unit retreat, which a hard soft-finger cannot absorb).
+#: VVH's fingers 1 and 2 are point contacts: Fig. 5's T_Z rolls the ball about X on them,
+#: a spin about their (nearly X) normals that a soft finger forbids.
+CONTROL_ROLES: dict[str, dict[int, Role]] = {
+    "HHx": {1: _D, 2: _D, 3: _O},
+    "VVx": {1: _D, 2: _D, 3: _O},
+    "PPx": {1: _D, 2: _D, 3: _O},
+    "VVH": {1: _P, 2: _P, 3: _S},
+    "VVV": {1: _D, 2: _D, 3: _S},
+    "HHH": {1: _D, 2: _D, 3: _S},
+}
+if set(CONTROL_ROLES) != set(MODES):  # pragma: no cover - a data error
+    raise RuntimeError("CONTROL_ROLES must cover every configuration of Table II")
+
+_AXES = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Weights, gains and tolerances of the controller (units in the comments)."""
+
+    length_scale_m: float = NOMINAL_SPHERE.radius  # linear twist error weighted by 1/R
+    regularisation: float = 1e-6  # ε [cost] / [rad/s]²
+    slip_weight: float = 0.01  # support slip, relative to the twist weight at the length scale
+    spin_weight: float = 0.01  # support spin [cost] / [rad/s]²
+    approach_weight: float = 1.0  # joining finger's gap closing (relative, at the length scale)
+    pivot_drive_weight: float = 1e3  # transition pivot tracking [cost] / [rad/s]²
+    gap_gain: float = 0.1  # [-] fraction of the gap corrected per tick
+    gap_rate_max_m_s: float = 0.005  # bound on the gap correction
+    approach_rate_m_s: float = 0.01  # joining finger's closing speed bound
+    transition_rate_rad_s: float = 1.0  # pivot rate during a transition
+    pivot_tolerance_rad: float = math.radians(0.5)  # transition done below this
+    contact_tolerance_m: float = 2e-4  # a joining finger is in contact below this gap
+    open_proximal_rad: float = math.radians(-25.0)  # unused fingers open to here
+    open_rate_rad_s: float = 1.0
+    preload_rad: float = math.radians(3.0)  # proximal target pressed into the object
+    eps_abs: float = 1e-9
+    max_iter: int = 200
+
+
+DEFAULT_SETTINGS = ControllerSettings()
+
+
+@dataclass
+class JointState:
+    """Measured joint angles and rates, JOINT_NAMES order (roller angle as a plain angle)."""
+
+    position_rad: np.ndarray  # (9,)
+    velocity_rad_s: np.ndarray  # (9,) over the last period
+
+
+@dataclass
+class Target:
+    """What the user asks: an object twist (of the centre, in G) and a configuration.
+
+    ``weights`` (6, optional) overrides W per axis; 0 means "don't care" about that axis
+    (e.g. let VVH's R_X follow from a commanded T_Z).
+    """
+
+    twist: np.ndarray  # (6,) [vx, vy, vz, wx, wy, wz]  [m/s], [rad/s]
+    configuration: str = "VVV"
+    weights: np.ndarray | None = None
+
+
+@dataclass
+class ControllerState:
+    """What a tick knows: joint angles, object pose estimate, active configuration."""
+
+    theta_rad: np.ndarray  # (9,)
+    object_pose_G: pin.SE3
+    active: str  # active configuration (the transition's source while one runs)
+    shape: ObjectShape = field(default_factory=lambda: Sphere(NOMINAL_SPHERE.radius))
+
+
+@dataclass
+class QPProblem:
+    """One tick's QP: min ½xᵀHx + gᵀx s.t. A x = b, lb ≤ x ≤ ub, x = (θ̇, ν)."""
+
+    H: np.ndarray  # (15, 15)
+    g: np.ndarray  # (15,)
+    A: np.ndarray  # (m, 15)
+    b: np.ndarray  # (m,)
+    lb: np.ndarray  # (15,)
+    ub: np.ndarray  # (15,)
+    eq_labels: list[str]  # one per row of A: "noslip/1/t1", "fix/pivot_2", "sync/pivots", ...
+    roles: dict[int, Role]
+    contacts: dict[int, Contact]
+    goal: str
+    #: no-slip rows of the driving contacts (J_h, Gᵀ), for odometry and tests
+    drive_J: np.ndarray = field(default_factory=lambda: np.zeros((0, N_Q)))
+    drive_G_T: np.ndarray = field(default_factory=lambda: np.zeros((0, N_NU)))
+    pivot_error_rad: float = 0.0  # max |target − θ| over the pivots with a target
+    approach_gap_m: float = 0.0  # max gap of the joining fingers
+    proximal_closing: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sign per finger
+
+
+@dataclass
+class Command:
+    """Joint commands in JOINT_NAMES order (what goes on ``cmd/joints``)."""
+
+    position_rad: np.ndarray  # (9,) position targets
+    velocity_rad_s: np.ndarray  # (9,) θ̇
+    effort: np.ndarray  # (9,) effort limits [N·m]
+    names: tuple[str, ...] = JOINT_NAMES
+
+
+@dataclass
+class Diagnostics:
+    """What a tick reports besides the command."""
+
+    twist: np.ndarray  # (6,) achieved ν
+    remainder: np.ndarray  # (6,) ν_d − ν
+    active_limits: list[str]
+    status: str  # "solved" or the reason of a safe command
+    iterations: int
+    solve_time_us: float
+    configuration: str  # active configuration
+    goal: str
+    progress: float  # transition progress 0..1 (1 when settled)
+    active: bool  # goal configuration reached
+    object_pose_G: pin.SE3
+    noslip_residual: float = 0.0  # max |A x − b| over the hard rows
+
+
+def transition_roles(source: str, goal: str) -> dict[int, Role]:
+    """Roles while going from ``source`` to ``goal`` (equal names: the settled roles)."""
+    src, dst = CONTROL_ROLES[source], CONTROL_ROLES[goal]
+    if source == goal:
+        return dict(dst)
+    out: dict[int, Role] = {}
+    for i in FINGERS:
+        used_src, used_dst = src[i] is not Role.OPEN, dst[i] is not Role.OPEN
+        if used_src and used_dst:
+            out[i] = dst[i]
+        elif used_dst:
+            out[i] = Role.APPROACH
+        else:
+            out[i] = Role.OPEN
+    return out
+
+
+def pivot_targets(config: Configuration) -> dict[int, float | None]:
+    """Pivot angle each finger is held at; ``None`` for P fingers (their pivot is the motion)."""
+    out: dict[int, float | None] = {}
+    nominal = config.pivot_targets_rad()
+    for i in FINGERS:
+        out[i] = None if config.roles[i] == "P" else nominal[i]
+    return out
+
+
+def _clamp(value: float, lo: float, hi: float) -> float:
+    """Scalar clip (np.clip costs microseconds on scalars)."""
+    return lo if value < lo else hi if value > hi else value
+
+
+def _bounds(model: HandModel, theta: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Box on θ̇: position limits over the tick within the velocity limits (rollers: ±v)."""
+    v = model.velocity_limit_rad_s
+    with np.errstate(invalid="ignore"):
+        lo = np.minimum(np.maximum((model.lower_rad - theta) / dt, -v), v)
+        hi = np.minimum(np.maximum((model.upper_rad - theta) / dt, -v), v)
+    lo[ROLLER_IDX] = -v[ROLLER_IDX]
+    hi[ROLLER_IDX] = v[ROLLER_IDX]
+    return lo, hi
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    x, y, z = v
+    return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
+
+
+def _frame_T(n: np.ndarray) -> np.ndarray:
+    """Rows t1, t2, n of :func:`rollerctl.grasp.contact_frame` (same convention), fast."""
+    nx, ny, nz = (float(a) for a in n)
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / norm, ny / norm, nz / norm
+    if abs(nz) < 0.9:  # helper Z: t1 = Z × n
+        t1 = (-ny, nx, 0.0)
+    else:  # helper X: t1 = X × n
+        t1 = (0.0, -nz, ny)
+    k = 1.0 / math.sqrt(t1[0] ** 2 + t1[1] ** 2 + t1[2] ** 2)
+    a, b, c = t1[0] * k, t1[1] * k, t1[2] * k
+    # t2 = n × t1
+    return np.array(((a, b, c), (ny * c - nz * b, nz * a - nx * c, nx * b - ny * a), (nx, ny, nz)))
+
+
+def _contact_rows(
+    model: HandModel, finger: int, c: Contact, centre_G: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Soft-finger rows [t1, t2, n, spin] of J_h (4×9) and Gᵀ (4×6) for one contact."""
+    jac = model.roller_jacobian(finger)
+    jv, jw = jac[:3], jac[3:]
+    rt = _frame_T(c.normal_G)
+    e = c.point_G - model.roller_placement(finger).translation
+    d = c.point_G - centre_G
+    j_rows = np.empty((4, N_Q))
+    # tᵀ(J_v − [e]× J_ω): the roller's material point at the contact
+    j_rows[:3] = rt @ (jv - _skew(e) @ jw)
+    j_rows[3] = rt[2] @ jw
+    g_rows = np.zeros((4, N_NU))
+    g_rows[:3, :3] = rt
+    # tᵀ(v + ω × d) = tᵀv − tᵀ[d]× ω
+    g_rows[:3, 3:] = -rt @ _skew(d)
+    g_rows[3, 3:] = rt[2]
+    return j_rows, g_rows
+
+
+def build_problem(
+    model: HandModel,
+    state: ControllerState,
+    target: Target,
+    dt: float,
+    settings: ControllerSettings = DEFAULT_SETTINGS,
+    update: bool = True,
+) -> QPProblem:
+    """Assemble one tick's QP (the model is updated at ``state.theta_rad`` unless told not to).
+
+    Args:
+        model: the hand model.
+        state: joint angles, object estimate, active configuration.
+        target: desired twist and configuration (a different configuration than
+            ``state.active`` means a transition toward it).
+        dt: tick period [s].
+        settings: weights and gains.
+        update: recompute the kinematics (False when the caller already did at this θ).
+
+    Raises:
+        UnknownConfiguration: the target names no configuration.
+        ContactError: a contact's geometry is degenerate.
+    """
+    s = settings
+    theta = state.theta_rad
+    goal = configuration(target.configuration)
+    roles = transition_roles(state.active, goal.name)
+    in_transition = goal.name != state.active
+    if update:
+        model.update(theta)
+    centre = state.object_pose_G.translation
+    p = model.params
+
+    H = np.zeros((N_X, N_X))
+    g = np.zeros(N_X)
+    # Twist tracking: W = diag(1/L, 1/L, 1/L, 1, 1, 1) (× per-axis user weights).
+    w_twist = np.empty(N_NU)
+    w_twist[:3] = 1.0 / s.length_scale_m**2
+    w_twist[3:] = 1.0
+    if target.weights is not None:
+        w_twist = w_twist * np.asarray(target.weights, dtype=float)
+    nu_d = np.asarray(target.twist, dtype=float)
+    idx_nu = np.arange(N_Q, N_X)
+    H[idx_nu, idx_nu] = w_twist
+    g[N_Q:] = -w_twist * nu_d
+    idx_q = np.arange(N_Q)
+    H[idx_q, idx_q] = s.regularisation
+
+    lb = np.empty(N_X)
+    ub = np.empty(N_X)
+    lb[:N_Q], ub[:N_Q] = _bounds(model, theta, dt)
+    lb[N_Q:], ub[N_Q:] = -NU_BOUND, NU_BOUND
+
+    rows_a: list[np.ndarray] = []
+    rows_b: list[float] = []
+    labels: list[str] = []
+    contacts_out: dict[int, Contact] = {}
+    drive_j: list[np.ndarray] = []
+    drive_g: list[np.ndarray] = []
+    closing = np.zeros(3)
+    approach_gap = 0.0
+    w_lin = 1.0 / s.length_scale_m**2
+
+    for k, i in enumerate(FINGERS):
+        role = roles[i]
+        if role is Role.OPEN:
+            continue
+        c = state.shape.contact_with_roller(
+            state.object_pose_G, model.roller_placement(i), p.roller_radius, p.roller_length, i
+        )
+        contacts_out[i] = c
+        j_rows, g_rows = _contact_rows(model, i, c, centre)
+        closing[k] = 1.0 if j_rows[2, PROXIMAL_IDX[k]] >= 0.0 else -1.0
+        row = np.hstack((j_rows, -g_rows))  # (4, 15): J_h θ̇ − Gᵀ ν
+        gap_rate = _clamp(s.gap_gain * c.gap_m / dt, -s.gap_rate_max_m_s, s.gap_rate_max_m_s)
+        if role is Role.DRIVE:
+            rows_a.append(row)
+            rows_b += [0.0, 0.0, gap_rate, 0.0]
+            labels += [f"noslip/{i}/t1", f"noslip/{i}/t2", f"noslip/{i}/n", f"noslip/{i}/spin"]
+            drive_j.append(j_rows)
+            drive_g.append(g_rows)
+        elif role is Role.DRIVE_POINT:
+            rows_a.append(row[:3])
+            rows_b += [0.0, 0.0, gap_rate]
+            labels += [f"noslip/{i}/t1", f"noslip/{i}/t2", f"noslip/{i}/n"]
+            drive_j.append(j_rows[:3])
+            drive_g.append(g_rows[:3])
+        elif role is Role.SUPPORT:
+            rows_a.append(row[2:3])
+            rows_b.append(gap_rate)
+            labels.append(f"noslip/{i}/n")
+            w = np.array([s.slip_weight * w_lin, s.slip_weight * w_lin, s.spin_weight])
+            soft = row[[0, 1, 3]]
+            H += soft.T @ (w[:, None] * soft)
+        else:  # APPROACH: close the gap at a bounded speed, softly
+            approach_gap = max(approach_gap, c.gap_m)
+            rate = _clamp(c.gap_m / dt, -s.approach_rate_m_s, s.approach_rate_m_s)
+            soft = row[2]
+            wa = s.approach_weight * w_lin
+            H += wa * np.outer(soft, soft)
+            g -= wa * rate * soft
+
+    # Fixed joint rates and pivots.
+    pivots = pivot_targets(goal)
+    pivot_error = 0.0
+    p_fingers = [i for i in FINGERS if pivots[i] is None and roles[i] is not Role.OPEN]
+    moving = set(goal.moving_joints().tolist())
+
+    def fix(index: int, rate: float) -> None:
+        row = np.zeros(N_X)
+        row[index] = 1.0
+        rows_a.append(row[None, :])
+        rows_b.append(_clamp(float(rate), lb[index], ub[index]))
+        labels.append(f"fix/{JOINT_NAMES[index]}")
+
+    for k, i in enumerate(FINGERS):
+        jp, jr, jx = PIVOT_IDX[k], ROLLER_IDX[k], PROXIMAL_IDX[k]
+        tgt = pivots[i]
+        if roles[i] is Role.OPEN:
+            rate = (s.open_proximal_rad - theta[jx]) / dt
+            fix(jx, _clamp(rate, -s.open_rate_rad_s, s.open_rate_rad_s))
+            fix(jr, 0.0)
+            fix(jp, 0.0 if tgt is None else (tgt - theta[jp]) / dt)
+            continue
+        if not in_transition:
+            for j in (jx, jr):
+                if j not in moving:
+                    fix(j, 0.0)
+        if tgt is None:
+            continue  # P pivot: free (synchronised below)
+        err = tgt - theta[jp]
+        pivot_error = max(pivot_error, abs(err))
+        if in_transition:
+            rate = _clamp(err / dt, -s.transition_rate_rad_s, s.transition_rate_rad_s)
+            rate = _clamp(rate, lb[jp], ub[jp])
+            H[jp, jp] += s.pivot_drive_weight
+            g[jp] -= s.pivot_drive_weight * rate
+        else:
+            fix(jp, err / dt)
+    if len(p_fingers) >= 2 and not in_transition:
+        # Synchronised P pivots: sign_i θ̇_pivot_i equal (finger 2's H is mirrored).
+        ref = p_fingers[0]
+        for i in p_fingers[1:]:
+            row = np.zeros(N_X)
+            row[PIVOT_IDX[ref - 1]] = math.copysign(1.0, H_PIVOT_RAD[ref])
+            row[PIVOT_IDX[i - 1]] = -math.copysign(1.0, H_PIVOT_RAD[i])
+            rows_a.append(row[None, :])
+            rows_b.append(0.0)
+            labels.append("sync/pivots")
+
+    A = np.vstack(rows_a) if rows_a else np.zeros((0, N_X))
+    return QPProblem(
+        H=H,
+        g=g,
+        A=A,
+        b=np.array(rows_b),
+        lb=lb,
+        ub=ub,
+        eq_labels=labels,
+        roles=roles,
+        contacts=contacts_out,
+        goal=goal.name,
+        drive_J=np.vstack(drive_j) if drive_j else np.zeros((0, N_Q)),
+        drive_G_T=np.vstack(drive_g) if drive_g else np.zeros((0, N_NU)),
+        pivot_error_rad=pivot_error,
+        approach_gap_m=approach_gap,
+        proximal_closing=closing,
+    )
+
+
+def solve_reference(problem: QPProblem, solver: str = "proxqp") -> np.ndarray:
+    """Solve a problem through ``qpsolvers.solve_qp`` (the reference path, not the hot path).
+
+    Raises:
+        SolverError: the solver found no solution.
+    """
+    import qpsolvers
+
+    x = qpsolvers.solve_qp(
+        problem.H,
+        problem.g,
+        A=problem.A if problem.A.size else None,
+        b=problem.b if problem.A.size else None,
+        lb=problem.lb,
+        ub=problem.ub,
+        solver=solver,
+        eps_abs=1e-9,
+        eps_rel=0.0,
+    )
+    if x is None or not np.all(np.isfinite(x)):
+        raise SolverError(f"{solver}: no solution")
+    return np.asarray(x)
+
+
+def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[str]:
+    """Names of the joints whose rate sits on a bound of the box (position or velocity)."""
+    q = x[:N_Q]
+    lo = problem.lb[:N_Q]
+    hi = problem.ub[:N_Q]
+    fixed = {label[4:] for label in problem.eq_labels if label.startswith("fix/")}
+    return [
+        name
+        for j, name in enumerate(JOINT_NAMES)
+        if (q[j] - lo[j] < tol or hi[j] - q[j] < tol) and name not in fixed
+    ]
+
+
+class Controller:
+    """The pure per-tick controller: ``step(joint_state, target, dt) -> (Command, Diagnostics)``.
+
+    It keeps the object estimate (odometry), the active configuration and one proxsuite
+    dense QP workspace of fixed dimensions, allocated here and warm-started every tick.
+    """
+
+    def __init__(
+        self,
+        model: HandModel | None = None,
+        configuration_name: str = "VVV",
+        object_pose_G: pin.SE3 | None = None,
+        shape: ObjectShape | None = None,
+        settings: ControllerSettings = DEFAULT_SETTINGS,
+        effort_limits: np.ndarray | None = None,
+    ) -> None:
+        from proxsuite import proxqp
+
+        from rollerctl.configurations import nominal_grasp
+        from rollerctl.odometry import Odometry
+
+        self.model = model or HandModel()
+        self.settings = settings
+        config = configuration(configuration_name)
+        self.shape = shape or Sphere(NOMINAL_SPHERE.radius)
+        if object_pose_G is None:
+            radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
+            grasp = nominal_grasp(config.name, radius, self.model)
+            object_pose_G = pin.SE3(np.eye(3), grasp.object_position_G.copy())
+        self.odometry = Odometry(object_pose_G)
+        self.active = config.name
+        self.goal = config.name
+        self._span_rad = 0.0
+        self.effort_limits = (
+            np.array(self.model.effort_limit, dtype=float)
+            if effort_limits is None
+            else np.asarray(effort_limits, dtype=float)
+        )
+        self._proxqp = proxqp
+        self._qp = proxqp.dense.QP(N_X, N_EQ_MAX, 0, True)
+        st = self._qp.settings
+        st.eps_abs = settings.eps_abs
+        st.eps_rel = 0.0
+        st.max_iter = settings.max_iter
+        st.verbose = False
+        st.compute_timings = True
+        self._A = np.zeros((N_EQ_MAX, N_X))
+        self._b = np.zeros(N_EQ_MAX)
+        self._C = np.zeros((0, N_X))
+        self._empty = np.zeros(0)
+        self._initialised = False
+        self._last_problem: QPProblem | None = None
+        self.last_problem: QPProblem | None = None
+
+    @property
+    def object_pose_G(self) -> pin.SE3:
+        """The current object estimate."""
+        return self.odometry.pose_G
+
+    def reset(self, object_pose_G: pin.SE3, configuration_name: str | None = None) -> None:
+        """Restart the estimate (and optionally the configuration) from a known pose."""
+        self.odometry.reset(object_pose_G)
+        if configuration_name is not None:
+            self.active = self.goal = configuration(configuration_name).name
+        self._last_problem = None
+
+    def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
+        """Blend an external object pose measurement into the estimate."""
+        self.odometry.correct(measured_pose_G, gain)
+
+    def _solve(self, problem: QPProblem) -> tuple[np.ndarray | None, str, int, float]:
+        m = problem.A.shape[0]
+        self._A[:m] = problem.A
+        self._A[m:] = 0.0
+        self._b[:m] = problem.b
+        self._b[m:] = 0.0
+        qp = self._qp
+        if not self._initialised:
+            qp.init(
+                H=problem.H,
+                g=problem.g,
+                A=self._A,
+                b=self._b,
+                C=self._C,
+                l=self._empty,
+                u=self._empty,
+                l_box=problem.lb,
+                u_box=problem.ub,
+            )
+            qp.solve()
+            # Only now: warm-starting from a previous result before any solve segfaults
+            # (proxsuite 0.8).
+            qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._initialised = True
+        else:
+            qp.update(
+                H=problem.H,
+                g=problem.g,
+                A=self._A,
+                b=self._b,
+                l_box=problem.lb,
+                u_box=problem.ub,
+                update_preconditioner=False,
+            )
+            qp.solve()
+        info = qp.results.info
+        status = info.status
+        x = np.array(qp.results.x)
+        ok = status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
+        name = "solved" if ok else str(status).rsplit(".", 1)[-1].lower()
+        return (x if ok else None), name, int(info.iter), float(info.solve_time)
+
+    def step(
+        self, joint_state: JointState, target: Target, dt: float
+    ) -> tuple[Command, Diagnostics]:
+        """One tick: odometry, contacts, QP, command.
+
+        Args:
+            joint_state: measured joint angles and rates (JOINT_NAMES order).
+            target: desired twist and configuration.
+            dt: tick period [s].
+
+        Returns:
+            The command and the tick's diagnostics. A failed solve or an invalid input gives
+            a safe command (zero rates, positions held within limits) with its status.
+        """
+        theta = np.asarray(joint_state.position_rad, dtype=float)
+        theta_dot = np.asarray(joint_state.velocity_rad_s, dtype=float)
+        bad = (
+            theta.shape != (N_Q,)
+            or theta_dot.shape != (N_Q,)
+            or not np.all(np.isfinite(theta))
+            or not np.all(np.isfinite(theta_dot))
+            or not (dt > 0.0 and math.isfinite(dt))
+            or np.shape(target.twist) != (N_NU,)
+            or not np.all(np.isfinite(target.twist))
+            or target.configuration not in CONTROL_ROLES
+        )
+        if bad:
+            return self._safe(theta, "invalid input", 0, 0.0, target)
+        # Odometry over the last period, with last tick's no-slip rows (explicit Euler).
+        last = self._last_problem
+        if last is not None and last.drive_J.shape[0]:
+            self.odometry.integrate(last.drive_J, last.drive_G_T, theta_dot, dt)
+        if target.configuration != self.goal:
+            self.goal = target.configuration
+            if self.goal == self.active:
+                self._span_rad = 0.0
+        state = ControllerState(theta, self.odometry.pose_G, self.active, self.shape)
+        goal_target = Target(target.twist, self.goal, target.weights)
+        try:
+            problem = build_problem(self.model, state, goal_target, dt, self.settings)
+        except ContactError as exc:
+            return self._safe(theta, f"contact: {exc}", 0, 0.0, target)
+        self._last_problem = problem
+        self.last_problem = problem
+        x, status, iters, solve_us = self._solve(problem)
+        if x is None or not np.all(np.isfinite(x)):
+            return self._safe(theta, status, iters, solve_us, target)
+        x = np.clip(x, problem.lb, problem.ub)
+        residual = float(np.max(np.abs(problem.A @ x - problem.b))) if problem.A.size else 0.0
+        # Transition bookkeeping.
+        progress, reached = self._progress(problem)
+        if reached and self.active != self.goal:
+            self.active = self.goal
+            self._span_rad = 0.0
+        q_dot = x[:N_Q]
+        nu = x[N_Q:]
+        command = self._command(theta, q_dot, problem, dt)
+        diag = Diagnostics(
+            twist=nu.copy(),
+            remainder=np.asarray(target.twist, dtype=float) - nu,
+            active_limits=active_limits(x, problem),
+            status=status,
+            iterations=iters,
+            solve_time_us=solve_us,
+            configuration=self.active,
+            goal=self.goal,
+            progress=progress,
+            active=self.active == self.goal,
+            object_pose_G=self.odometry.pose_G,
+            noslip_residual=residual,
+        )
+        return command, diag
+
+    def _progress(self, problem: QPProblem) -> tuple[float, bool]:
+        if self.active == self.goal:
+            return 1.0, True
+        self._span_rad = max(self._span_rad, problem.pivot_error_rad)
+        s = self.settings
+        reached = (
+            problem.pivot_error_rad <= s.pivot_tolerance_rad
+            and problem.approach_gap_m <= s.contact_tolerance_m
+        )
+        progress = 1.0 if self._span_rad <= 0 else 1.0 - problem.pivot_error_rad / self._span_rad
+        return (1.0 if reached else float(np.clip(progress, 0.0, 0.999))), reached
+
+    def _command(
+        self, theta: np.ndarray, q_dot: np.ndarray, problem: QPProblem, dt: float
+    ) -> Command:
+        position = theta + q_dot * dt
+        for k, i in enumerate(FINGERS):
+            if problem.roles.get(i) in (Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT):
+                j = PROXIMAL_IDX[k]
+                position[j] += self.settings.preload_rad * problem.proximal_closing[k]
+        position = self.model.clip_to_limits(position)
+        return Command(position, q_dot.copy(), self.effort_limits.copy())
+
+    def _safe(
+        self, theta: np.ndarray, status: str, iters: int, solve_us: float, target: Target
+    ) -> tuple[Command, Diagnostics]:
+        """Zero rates, positions held (clipped to the limits), the grasp effort kept."""
+        if theta.shape == (N_Q,) and np.all(np.isfinite(theta)):
+            hold = self.model.clip_to_limits(theta)
+        else:
+            hold = self.model.clip_to_limits(np.zeros(N_Q))
+        hold = np.where(np.isfinite(hold), hold, 0.0)
+        cmd = Command(hold, np.zeros(N_Q), self.effort_limits.copy())
+        twist = np.asarray(target.twist, dtype=float) if np.shape(target.twist) == (6,) else None
+        diag = Diagnostics(
+            twist=np.zeros(N_NU),
+            remainder=np.nan_to_num(twist) if twist is not None else np.zeros(N_NU),
+            active_limits=[],
+            status=status,
+            iterations=iters,
+            solve_time_us=solve_us,
+            configuration=self.active,
+            goal=self.goal,
+            progress=1.0 if self.active == self.goal else 0.0,
+            active=self.active == self.goal,
+            object_pose_G=self.odometry.pose_G,
+        )
+        return cmd, diag

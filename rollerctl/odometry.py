@@ -1,0 +1,110 @@
+"""Object estimate from the joints (odometry), optionally corrected by a pose measurement.
+
+Without vision the hand knows the object only through its joints: the object twist that
+best explains the measured joint rates through the no-slip model of the driving contacts,
+
+    ν = argmin_ν ‖Gᵀ ν − J_h θ̇_measured‖,
+
+is integrated over the period (centre: p += v dt; orientation: R ← exp3(ω dt) R, ω in G).
+An external measurement (motion capture, vision, the sim's ground truth in tests) is blended
+in by a complementary filter: position and rotation moved a fraction ``gain`` toward it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.contact import Contact, ObjectShape, contacts
+from rollerctl.grasp import ContactType, build_grasp
+from rollerctl.model import HandModel
+from rollerctl.params import FINGERS
+
+
+def twist_from_joint_rates(
+    J_h: np.ndarray, G_T: np.ndarray, theta_dot: np.ndarray, damping: float = 1e-12
+) -> np.ndarray:
+    """Least-squares object twist (6) of the no-slip rows ``J_h θ̇ = Gᵀ ν``.
+
+    Solved by the (lightly damped) normal equations ``(G Gᵀ + λI) ν = G J_h θ̇``; a
+    rank-deficient Gᵀ gives the least-norm twist in the unobservable directions.
+    """
+    rhs = J_h @ theta_dot
+    gram = G_T.T @ G_T
+    gram[np.diag_indices(6)] += damping
+    return np.linalg.solve(gram, G_T.T @ rhs)
+
+
+class Odometry:
+    """Integrates the object pose (in G) from joint rates; blends external measurements."""
+
+    def __init__(self, pose_G: pin.SE3) -> None:
+        self.pose_G = pin.SE3(pose_G)
+        self.twist = np.zeros(6)
+
+    def reset(self, pose_G: pin.SE3) -> None:
+        """Restart from a known pose."""
+        self.pose_G = pin.SE3(pose_G)
+        self.twist = np.zeros(6)
+
+    def integrate(
+        self, J_h: np.ndarray, G_T: np.ndarray, theta_dot: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """Advance the estimate by the twist the joint rates imply over ``dt``; returns ν."""
+        nu = twist_from_joint_rates(J_h, G_T, theta_dot)
+        self.twist = nu
+        self.pose_G = integrate_pose(self.pose_G, nu, dt)
+        return nu
+
+    def correct(self, measured_pose_G: pin.SE3, gain: float) -> None:
+        """Complementary blend toward a measured pose (gain 0: ignore, 1: replace)."""
+        gain = float(np.clip(gain, 0.0, 1.0))
+        p = self.pose_G.translation + gain * (measured_pose_G.translation - self.pose_G.translation)
+        delta = pin.log3(measured_pose_G.rotation @ self.pose_G.rotation.T)
+        r = pin.exp3(gain * delta) @ self.pose_G.rotation
+        self.pose_G = pin.SE3(r, p)
+
+
+def integrate_pose(pose_G: pin.SE3, twist: np.ndarray, dt: float) -> pin.SE3:
+    """Pose after ``dt`` under a twist (v of the centre, ω) expressed in G."""
+    r = pin.exp3(twist[3:] * dt) @ pose_G.rotation
+    return pin.SE3(r, pose_G.translation + twist[:3] * dt)
+
+
+class KinematicPlant:
+    """A kinematic stand-in for the hand and object (no physics), for tests and benchmarks.
+
+    Joint angles integrate the commanded rates; the object moves by the least-squares twist
+    of the no-slip rows of the given contacts, built by :mod:`rollerctl.grasp` (a code path
+    independent of the controller's own row assembly).
+    """
+
+    def __init__(
+        self,
+        model: HandModel,
+        shape: ObjectShape,
+        theta_rad: np.ndarray,
+        object_pose_G: pin.SE3,
+    ) -> None:
+        self.model = model
+        self.shape = shape
+        self.theta_rad = np.array(theta_rad, dtype=float)
+        self.object_pose_G = pin.SE3(object_pose_G)
+
+    def contacts(self, fingers: tuple[int, ...] = FINGERS) -> dict[int, Contact]:
+        """Contacts of the given fingers at the current state."""
+        return contacts(self.model, self.theta_rad, self.shape, self.object_pose_G, fingers)
+
+    def step(
+        self,
+        theta_dot: np.ndarray,
+        dt: float,
+        types: dict[int, ContactType],
+    ) -> np.ndarray:
+        """Advance by ``dt`` under joint rates ``theta_dot``; returns the object twist."""
+        cs = self.contacts(tuple(types))
+        gm = build_grasp(self.model, cs, types, self.object_pose_G.translation)
+        nu = twist_from_joint_rates(gm.J_h, gm.G_T, theta_dot) if types else np.zeros(6)
+        self.theta_rad = self.theta_rad + np.asarray(theta_dot) * dt
+        self.object_pose_G = integrate_pose(self.object_pose_G, nu, dt)
+        return nu

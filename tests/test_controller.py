@@ -1,0 +1,252 @@
+"""The per-tick QP controller: problem structure, no slip, limits, Table II motions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rollerctl.analysis import AXES, reachable_twists
+from rollerctl.configurations import MODES, nominal_grasp
+from rollerctl.contact import Sphere
+from rollerctl.controller import (
+    N_NU,
+    N_Q,
+    Controller,
+    ControllerState,
+    JointState,
+    Role,
+    Target,
+    build_problem,
+    solve_reference,
+)
+from rollerctl.grasp import ContactType
+from rollerctl.model import HandModel
+from rollerctl.odometry import KinematicPlant
+from rollerctl.params import NOMINAL_SPHERE
+
+DT = 0.001
+R = NOMINAL_SPHERE.radius
+DRIVE_TYPES = {1: ContactType.SOFT, 2: ContactType.SOFT}
+
+
+@pytest.fixture(scope="module")
+def model() -> HandModel:
+    return HandModel()
+
+
+@pytest.fixture(scope="module")
+def grasps(model: HandModel):
+    return {m: nominal_grasp(m, R, model) for m in MODES}
+
+
+def _state(grasp, mode: str) -> ControllerState:
+    return ControllerState(grasp.q.copy(), pin.SE3(np.eye(3), grasp.object_position_G), mode)
+
+
+def _unit(axis: str) -> np.ndarray:
+    nu = np.zeros(N_NU)
+    k = AXES.index(axis)
+    nu[k] = 0.01 if k < 3 else 0.5  # 10 mm/s or 0.5 rad/s
+    return nu
+
+
+def test_problem_rows_follow_the_role_table(model, grasps):
+    """VVV: soft no-slip rows for fingers 1, 2, one normal row for support 3, pivots held."""
+    p = build_problem(model, _state(grasps["VVV"], "VVV"), Target(_unit("RZ"), "VVV"), DT)
+    assert p.H.shape == (15, 15) and p.A.shape == (len(p.eq_labels), 15)
+    assert p.roles == {1: Role.DRIVE, 2: Role.DRIVE, 3: Role.SUPPORT}
+    for i in (1, 2):
+        assert {f"noslip/{i}/{r}" for r in ("t1", "t2", "n", "spin")} <= set(p.eq_labels)
+    assert "noslip/3/n" in p.eq_labels and "noslip/3/t1" not in p.eq_labels
+    assert {"fix/pivot_1", "fix/pivot_2", "fix/pivot_3"} <= set(p.eq_labels)
+    np.testing.assert_allclose(p.H, p.H.T, atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(p.H) > 0)
+
+
+def test_unused_finger_is_opened_and_its_roller_stopped(model, grasps):
+    """HHx: finger 3 has no contact row; its roller rate is fixed to 0, its proximal opens."""
+    g = grasps["HHx"]
+    st = _state(g, "HHx")
+    st.theta_rad[6] = 0.0  # finger 3 proximal closed: must open (toward -25°)
+    p = build_problem(model, st, Target(np.zeros(6), "HHx"), DT)
+    assert not any(lbl.startswith("noslip/3") for lbl in p.eq_labels)
+    rows = {lbl: (p.A[k], p.b[k]) for k, lbl in enumerate(p.eq_labels)}
+    assert rows["fix/roller_3"][1] == 0.0
+    assert rows["fix/proximal_3"][1] < 0.0
+
+
+def test_ppx_pivots_are_synchronised_and_other_joints_held(model, grasps):
+    """PPx: a sync row ties the pivots (finger 2 mirrored); proximals and rollers fixed."""
+    p = build_problem(model, _state(grasps["PPx"], "PPx"), Target(_unit("RX"), "PPx"), DT)
+    assert "sync/pivots" in p.eq_labels
+    for name in ("proximal_1", "roller_1", "proximal_2", "roller_2"):
+        assert f"fix/{name}" in p.eq_labels
+    x = solve_reference(p)
+    assert x[1] == pytest.approx(-x[4], abs=1e-9) and abs(x[1]) > 0.1
+
+
+def _random_walk_states(model, grasps, rng, ticks=40):
+    """States reached by the controller under random twists (reachable, in contact)."""
+    out = []
+    for mode in MODES:
+        g = grasps[mode]
+        ctl = Controller(model, mode)
+        plant = KinematicPlant(model, Sphere(R), g.q, pin.SE3(np.eye(3), g.object_position_G))
+        q_dot = np.zeros(N_Q)
+        scale = np.array([0.05, 0.05, 0.05, 3.0, 3.0, 3.0])  # saturating on purpose
+        nu_d = rng.uniform(-1, 1, 6) * scale
+        for _ in range(ticks):
+            cmd, _diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(nu_d, mode), DT)
+            q_dot = cmd.velocity_rad_s
+            plant.step(q_dot, DT, DRIVE_TYPES)
+        out.append((mode, plant.theta_rad.copy(), ctl.object_pose_G, nu_d))
+    return out
+
+
+def test_random_reachable_states_keep_no_slip_and_limits(model, grasps):
+    """From random reachable states, rates satisfy no slip to 1e-6 and stay within limits."""
+    rng = np.random.default_rng(7)
+    states = _random_walk_states(model, grasps, rng)
+    checked = 0
+    for mode, theta, pose, _ in states:
+        for _ in range(5):
+            nu_d = rng.uniform(-1, 1, 6) * np.array([0.05, 0.05, 0.05, 3.0, 3.0, 3.0])
+            dt = float(rng.uniform(0.0005, 0.01))
+            ctl = Controller(model, mode, object_pose_G=pose)
+            cmd, diag = ctl.step(JointState(theta, np.zeros(N_Q)), Target(nu_d, mode), dt)
+            assert diag.status == "solved"
+            p = ctl.last_problem
+            x = np.concatenate((cmd.velocity_rad_s, diag.twist))
+            tangential = [k for k, lbl in enumerate(p.eq_labels) if lbl.startswith("noslip")]
+            assert np.max(np.abs(p.A[tangential] @ x - p.b[tangential])) < 1e-6
+            nxt = theta + cmd.velocity_rad_s * dt
+            assert np.all(nxt >= model.lower_rad - 1e-9) and np.all(nxt <= model.upper_rad + 1e-9)
+            assert np.all(np.abs(cmd.velocity_rad_s) <= model.velocity_limit_rad_s + 1e-9)
+            assert np.all(cmd.position_rad >= model.lower_rad - 1e-12)
+            assert np.all(cmd.position_rad <= model.upper_rad + 1e-12)
+            checked += 1
+    assert checked == 5 * len(MODES)
+
+
+def test_joint_at_its_limit_is_not_pushed_beyond(model, grasps):
+    """HHx T_Z upward with the proximals near their upper limit: no rate past the limit."""
+    g = grasps["HHx"]
+    st = _state(g, "HHx")
+    st.theta_rad[[0, 3]] = model.upper_rad[0] - 1e-5
+    p = build_problem(model, st, Target(np.array([0, 0, -0.05, 0, 0, 0]), "HHx"), DT)
+    x = solve_reference(p)
+    nxt = st.theta_rad + x[:N_Q] * DT
+    assert np.all(nxt <= model.upper_rad + 1e-9)
+
+
+# The pure motions of the controller (the model's Table II under the control roles: the
+# support finger 3 makes VVV T_Y pure, at a slip cost that leaves a remainder below 0.2 %).
+PURE = {
+    "HHx": ("TX", "TZ", "RY"),
+    "VVx": ("TY", "RZ"),
+    "PPx": ("RX",),
+    "VVV": ("TY", "RZ"),
+    "HHH": ("TZ",),
+}
+
+
+@pytest.mark.parametrize("mode", list(PURE))
+def test_pure_motions_are_produced_exactly(model, grasps, mode):
+    """Each pure motion of Table II is produced with (almost) no remainder and no side axis."""
+    for axis in PURE[mode]:
+        nu_d = _unit(axis)
+        ctl = Controller(model, mode)
+        _cmd, diag = ctl.step(JointState(grasps[mode].q, np.zeros(N_Q)), Target(nu_d, mode), DT)
+        assert diag.status == "solved"
+        rel = np.abs(diag.remainder) / np.abs(nu_d).max()
+        assert rel.max() < 2e-3, (mode, axis, diag.twist)
+        assert diag.noslip_residual < 1e-7
+
+
+def test_none_motions_are_not_produced(model, grasps):
+    """Axes Table II marks impossible stay (almost) zero: HHx T_Y, PPx T_Z, HHH R_Z."""
+    for mode, axis in (("HHx", "TY"), ("PPx", "TZ"), ("HHH", "RZ"), ("VVx", "TZ")):
+        p = build_problem(model, _state(grasps[mode], mode), Target(_unit(axis), mode), DT)
+        x = solve_reference(p)
+        assert np.abs(x[N_Q:]).max() < 1e-3 * np.abs(_unit(axis)).max(), (mode, axis)
+
+
+def test_coupled_motion_follows_the_predicted_coupling(model, grasps):
+    """VVx T_X: produced partly, with the R_Y the model predicts, inside the reachable space."""
+    basis = reachable_twists("VVx", model, R, grasp=grasps["VVx"])
+    p = build_problem(model, _state(grasps["VVx"], "VVx"), Target(_unit("TX"), "VVx"), DT)
+    nu = solve_reference(p)[N_Q:]
+    assert 0.1 < nu[0] / 0.01 < 1.0  # partly
+    assert abs(nu[4]) > 1e-3  # with R_Y
+    assert np.linalg.norm(nu - basis @ (basis.T @ nu)) < 1e-6 * np.linalg.norm(nu)
+    others = [1, 2, 3, 5]
+    assert np.abs(nu[others]).max() < 1e-6
+
+
+def test_vvh_ty_couples_rx_and_dont_care_weights_free_it(model, grasps):
+    """VVH T_Z with R_X weighted 0 ("don't care"): T_Z produced, with R_X ≈ −v_z/R_eff."""
+    w = np.array([1, 1, 1, 0, 1, 1], dtype=float)
+    st = _state(grasps["VVH"], "VVH")
+    p = build_problem(model, st, Target(_unit("TZ"), "VVH", w), DT)
+    nu = solve_reference(p)[N_Q:]
+    assert nu[2] == pytest.approx(0.01, rel=1e-2)
+    c1 = p.contacts[1]
+    d = c1.point_G - st.object_pose_G.translation
+    r_eff = float(np.hypot(d[1], d[2]))
+    assert abs(nu[3]) == pytest.approx(0.01 / r_eff, rel=0.05)
+
+
+def test_hot_path_matches_reference(model, grasps):
+    """The warm-started proxsuite workspace gives the qpsolvers reference solution."""
+    for mode in MODES:
+        ctl = Controller(model, mode)
+        nu_d = np.array([0.003, 0.004, -0.002, 0.2, -0.1, 0.3])
+        for _ in range(3):
+            cmd, diag = ctl.step(JointState(grasps[mode].q, np.zeros(N_Q)), Target(nu_d, mode), DT)
+        x = solve_reference(ctl.last_problem)
+        np.testing.assert_allclose(cmd.velocity_rad_s, x[:N_Q], atol=1e-5)
+        np.testing.assert_allclose(diag.twist, x[N_Q:], atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"theta": np.full(9, np.nan)},
+        {"theta": np.zeros(8)},
+        {"twist": np.array([np.inf, 0, 0, 0, 0, 0])},
+        {"mode": "XYZ"},
+        {"dt": 0.0},
+    ],
+)
+def test_bad_input_gives_a_safe_command(model, grasps, bad):
+    """NaN, wrong length, unknown mode or dt <= 0: zero rates, finite positions within limits."""
+    ctl = Controller(model, "VVV")
+    theta = bad.get("theta", grasps["VVV"].q)
+    twist = bad.get("twist", np.zeros(6))
+    cmd, diag = ctl.step(
+        JointState(theta, np.zeros(len(theta))),
+        Target(twist, bad.get("mode", "VVV")),
+        bad.get("dt", DT),
+    )
+    assert diag.status == "invalid input"
+    assert np.all(cmd.velocity_rad_s == 0.0)
+    assert np.all(np.isfinite(cmd.position_rad)) and cmd.position_rad.shape == (9,)
+    assert np.all(cmd.position_rad >= model.lower_rad) and np.all(
+        cmd.position_rad <= model.upper_rad
+    )
+
+
+def test_command_presses_proximals_into_the_object(model, grasps):
+    """Used fingers' proximal targets lie a preload angle past the kinematic target, inward."""
+    ctl = Controller(model, "VVx")
+    cmd, _diag = ctl.step(
+        JointState(grasps["VVx"].q, np.zeros(N_Q)), Target(np.zeros(6), "VVx"), DT
+    )
+    p = ctl.last_problem
+    for k in (0, 1):
+        j = 3 * k
+        press = cmd.position_rad[j] - (grasps["VVx"].q[j] + cmd.velocity_rad_s[j] * DT)
+        assert press == pytest.approx(ctl.settings.preload_rad * p.proximal_closing[k])
+        # closing = the proximal direction that moves the roller along the normal, into the ball
+        assert p.proximal_closing[k] * p.drive_J[4 * k + 2, j] > 0
