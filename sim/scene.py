@@ -229,7 +229,8 @@ class Scene:
             basePosition=(0.0, 0.0, 0.0),
             baseOrientation=(0.0, 0.0, 0.0, 1.0),
             useFixedBase=True,
-            flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+            # Implicit cylinders: the rollers are exact (a mesh hull would add ~1 mm margin).
+            flags=pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_CYLINDER,
             physicsClientId=c,
         )
         self.joint_index: dict[str, int] = {}
