@@ -157,6 +157,9 @@ class QPProblem:
     #: no-slip rows of the driving contacts (J_h, Gᵀ), for odometry and tests
     drive_J: np.ndarray = field(default_factory=lambda: np.zeros((0, N_Q)))
     drive_G_T: np.ndarray = field(default_factory=lambda: np.zeros((0, N_NU)))
+    #: linear rows of the support contacts (odometry's secondary rows)
+    support_J: np.ndarray = field(default_factory=lambda: np.zeros((0, N_Q)))
+    support_G_T: np.ndarray = field(default_factory=lambda: np.zeros((0, N_NU)))
     pivot_error_rad: float = 0.0  # max |target − θ| over the pivots with a target
     approach_gap_m: float = 0.0  # max gap of the joining fingers
     proximal_closing: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sign per finger
@@ -332,6 +335,8 @@ def build_problem(
     contacts_out: dict[int, Contact] = {}
     drive_j: list[np.ndarray] = []
     drive_g: list[np.ndarray] = []
+    support_j: list[np.ndarray] = []
+    support_g: list[np.ndarray] = []
     closing = np.zeros(3)
     approach_gap = 0.0
     w_lin = 1.0 / s.length_scale_m**2
@@ -367,6 +372,8 @@ def build_problem(
             w = np.array([s.slip_weight * w_lin, s.slip_weight * w_lin, s.spin_weight])
             soft = row[[0, 1, 3]]
             H += soft.T @ (w[:, None] * soft)
+            support_j.append(j_rows[:3])
+            support_g.append(g_rows[:3])
         else:  # APPROACH: close the gap at a bounded speed, softly
             approach_gap = max(approach_gap, c.gap_m)
             rate = _clamp(c.gap_m / dt, -s.approach_rate_m_s, s.approach_rate_m_s)
@@ -437,6 +444,8 @@ def build_problem(
         goal=goal.name,
         drive_J=np.vstack(drive_j) if drive_j else np.zeros((0, N_Q)),
         drive_G_T=np.vstack(drive_g) if drive_g else np.zeros((0, N_NU)),
+        support_J=np.vstack(support_j) if support_j else np.zeros((0, N_Q)),
+        support_G_T=np.vstack(support_g) if support_g else np.zeros((0, N_NU)),
         pivot_error_rad=pivot_error,
         approach_gap_m=approach_gap,
         proximal_closing=closing,
@@ -557,24 +566,7 @@ class Controller:
         self._b[:m] = problem.b
         self._b[m:] = 0.0
         qp = self._qp
-        if not self._initialised:
-            qp.init(
-                H=problem.H,
-                g=problem.g,
-                A=self._A,
-                b=self._b,
-                C=self._C,
-                l=self._empty,
-                u=self._empty,
-                l_box=problem.lb,
-                u_box=problem.ub,
-            )
-            qp.solve()
-            # Only now: warm-starting from a previous result before any solve segfaults
-            # (proxsuite 0.8).
-            qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            self._initialised = True
-        else:
+        if self._initialised:
             qp.update(
                 H=problem.H,
                 g=problem.g,
@@ -585,12 +577,33 @@ class Controller:
                 update_preconditioner=False,
             )
             qp.solve()
-        info = qp.results.info
-        status = info.status
-        x = np.array(qp.results.x)
-        ok = status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
-        name = "solved" if ok else str(status).rsplit(".", 1)[-1].lower()
-        return (x if ok else None), name, int(info.iter), float(info.solve_time)
+            if qp.results.info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED:
+                return self._result()
+        # First tick, or the warm start failed: initialise afresh (cold start) and solve.
+        qp.settings.initial_guess = self._proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        qp.init(
+            H=problem.H,
+            g=problem.g,
+            A=self._A,
+            b=self._b,
+            C=self._C,
+            l=self._empty,
+            u=self._empty,
+            l_box=problem.lb,
+            u_box=problem.ub,
+        )
+        qp.solve()
+        # Only after a solve: warm-starting before any result segfaults (proxsuite 0.8).
+        qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._initialised = True
+        return self._result()
+
+    def _result(self) -> tuple[np.ndarray | None, str, int, float]:
+        info = self._qp.results.info
+        ok = info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
+        name = "solved" if ok else str(info.status).rsplit(".", 1)[-1].lower()
+        x = np.array(self._qp.results.x) if ok else None
+        return x, name, int(info.iter), float(info.solve_time)
 
     def step(
         self, joint_state: JointState, target: Target, dt: float
@@ -623,7 +636,9 @@ class Controller:
         # Odometry over the last period, with last tick's no-slip rows (explicit Euler).
         last = self._last_problem
         if last is not None and last.drive_J.shape[0]:
-            self.odometry.integrate(last.drive_J, last.drive_G_T, theta_dot, dt)
+            self.odometry.integrate(
+                last.drive_J, last.drive_G_T, theta_dot, dt, last.support_J, last.support_G_T
+            )
         if target.configuration != self.goal:
             self.goal = target.configuration
             if self.goal == self.active:

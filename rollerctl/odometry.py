@@ -22,17 +22,32 @@ from rollerctl.params import FINGERS
 
 
 def twist_from_joint_rates(
-    J_h: np.ndarray, G_T: np.ndarray, theta_dot: np.ndarray, damping: float = 1e-12
+    J_h: np.ndarray,
+    G_T: np.ndarray,
+    theta_dot: np.ndarray,
+    J_sec: np.ndarray | None = None,
+    G_T_sec: np.ndarray | None = None,
+    rank_tol: float = 1e-9,
 ) -> np.ndarray:
     """Least-squares object twist (6) of the no-slip rows ``J_h θ̇ = Gᵀ ν``.
 
-    Solved by the (lightly damped) normal equations ``(G Gᵀ + λI) ν = G J_h θ̇``; a
-    rank-deficient Gᵀ gives the least-norm twist in the unobservable directions.
+    The primary rows (the driving contacts) fix every twist direction they observe; the
+    directions they do not (two point contacts cannot see a rotation about the line
+    through them — VVH's Fig. 5 rolling) are taken from the secondary rows (a support
+    contact), least squares within that null space; without secondary rows they are 0.
     """
-    rhs = J_h @ theta_dot
     gram = G_T.T @ G_T
-    gram[np.diag_indices(6)] += damping
-    return np.linalg.solve(gram, G_T.T @ rhs)
+    eigval, eigvec = np.linalg.eigh(gram)
+    rhs = G_T.T @ (J_h @ theta_dot)
+    keep = eigval > rank_tol * max(float(eigval[-1]), 1e-300)
+    coords = (eigvec[:, keep].T @ rhs) / eigval[keep]
+    nu = eigvec[:, keep] @ coords
+    if J_sec is not None and G_T_sec is not None and not np.all(keep) and len(J_sec):
+        null = eigvec[:, ~keep]
+        a = G_T_sec @ null
+        z = np.linalg.lstsq(a, J_sec @ theta_dot - G_T_sec @ nu, rcond=None)[0]
+        nu = nu + null @ z
+    return nu
 
 
 class Odometry:
@@ -48,10 +63,16 @@ class Odometry:
         self.twist = np.zeros(6)
 
     def integrate(
-        self, J_h: np.ndarray, G_T: np.ndarray, theta_dot: np.ndarray, dt: float
+        self,
+        J_h: np.ndarray,
+        G_T: np.ndarray,
+        theta_dot: np.ndarray,
+        dt: float,
+        J_sec: np.ndarray | None = None,
+        G_T_sec: np.ndarray | None = None,
     ) -> np.ndarray:
         """Advance the estimate by the twist the joint rates imply over ``dt``; returns ν."""
-        nu = twist_from_joint_rates(J_h, G_T, theta_dot)
+        nu = twist_from_joint_rates(J_h, G_T, theta_dot, J_sec, G_T_sec)
         self.twist = nu
         self.pose_G = integrate_pose(self.pose_G, nu, dt)
         return nu

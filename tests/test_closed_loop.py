@@ -1,0 +1,147 @@
+"""Kinematic closed loop: the controller drives a kinematic plant (no physics).
+
+The plant integrates the joint angles and moves the object by the least-squares twist of
+its own no-slip rows (built by :mod:`rollerctl.grasp`, independent of the controller's
+assembly); the controller only sees the joint state and estimates the object by odometry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rollerctl.configurations import nominal_grasp
+from rollerctl.contact import Sphere
+from rollerctl.controller import Controller, JointState, Target
+from rollerctl.grasp import ContactType
+from rollerctl.model import HandModel
+from rollerctl.odometry import KinematicPlant, integrate_pose
+from rollerctl.params import NOMINAL_SPHERE
+
+R = NOMINAL_SPHERE.radius
+SOFT12 = {1: ContactType.SOFT, 2: ContactType.SOFT}
+POINT123 = {1: ContactType.POINT, 2: ContactType.POINT, 3: ContactType.POINT}
+
+
+@pytest.fixture(scope="module")
+def model() -> HandModel:
+    return HandModel()
+
+
+def _setup(model, mode):
+    g = nominal_grasp(mode, R, model)
+    ctl = Controller(model, mode)
+    plant = KinematicPlant(model, Sphere(R), g.q, pin.SE3(np.eye(3), g.object_position_G))
+    return ctl, plant
+
+
+def _track(model, mode, nu_d, seconds=2.0, dt=0.002, goal=None, types=SOFT12):
+    ctl, plant = _setup(model, mode)
+    reference = pin.SE3(plant.object_pose_G)
+    q_dot = np.zeros(9)
+    gaps = []
+    diag = None
+    for _ in range(int(round(seconds / dt))):
+        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(nu_d, goal or mode), dt)
+        assert diag.status == "solved"
+        q_dot = cmd.velocity_rad_s
+        plant.step(q_dot, dt, types)
+        reference = integrate_pose(reference, nu_d, dt)
+        gaps.append([c.gap_m for c in plant.contacts().values()])
+    return ctl, plant, reference, np.array(gaps), diag
+
+
+def test_vvv_rz_tracked_within_1_percent(model):
+    """VVV R_Z at 1 rad/s for 2 s: the object turns 2 rad within 1 %, the centre stays put."""
+    ctl, plant, ref, gaps, _ = _track(model, "VVV", np.array([0, 0, 0, 0, 0, 1.0]))
+    angle = pin.log3(plant.object_pose_G.rotation)
+    assert angle[2] == pytest.approx(2.0, rel=0.01)
+    assert np.linalg.norm(angle[:2]) < 1e-3
+    assert np.linalg.norm(plant.object_pose_G.translation - ref.translation) < 1e-4
+    assert np.abs(gaps).max() < 1e-4  # all three contacts kept (finger 3 rolls along)
+    # the odometry estimate follows the plant
+    assert np.linalg.norm(ctl.object_pose_G.translation - plant.object_pose_G.translation) < 1e-5
+
+
+@pytest.mark.parametrize("axis, speed", [(0, 0.002), (2, -0.002)])
+def test_hhx_translation_tracked_within_1_percent(model, axis, speed):
+    """HHx T_X and T_Z at 2 mm/s for 2 s: displacement within 1 % of 4 mm, no rotation."""
+    nu_d = np.zeros(6)
+    nu_d[axis] = speed
+    _, plant, ref, gaps, _ = _track(model, "HHx", nu_d)
+    travel = abs(speed) * 2.0
+    err = np.linalg.norm(plant.object_pose_G.translation - ref.translation)
+    assert err < 0.01 * travel
+    assert np.linalg.norm(pin.log3(plant.object_pose_G.rotation)) < 1e-3
+    assert np.abs(gaps[:, :2]).max() < 1e-5
+
+
+def test_transition_vvv_to_hhx_keeps_contact(model):
+    """VVV → HHx: finger 3 leaves, pivots 1, 2 turn ±90° at 1 rad/s; contacts 1, 2 within 0.1 mm."""
+    ctl, plant, _, gaps, diag = _track(model, "VVV", np.zeros(6), seconds=2.0, goal="HHx")
+    assert diag.active and diag.configuration == "HHx" and diag.progress == 1.0
+    assert np.abs(gaps[:, :2]).max() < 1e-4
+    theta = plant.theta_rad
+    assert theta[1] == pytest.approx(np.pi / 2, abs=1e-2)
+    assert theta[4] == pytest.approx(-np.pi / 2, abs=1e-2)
+    assert theta[6] < np.radians(-20)  # finger 3 opened
+    # the synchronous pivot turn rolls the ball about X (PPx's motion), by the pivots' angle
+    assert pin.log3(plant.object_pose_G.rotation)[0] == pytest.approx(np.pi / 2, abs=2e-2)
+
+
+def test_transition_reports_progress(model):
+    """Progress rises monotonically from 0 to 1 and `active` only at the end."""
+    ctl, plant = _setup(model, "VVV")
+    q_dot = np.zeros(9)
+    progress = []
+    for _ in range(1000):
+        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "HHx"), 0.002)
+        q_dot = cmd.velocity_rad_s
+        plant.step(q_dot, 0.002, SOFT12)
+        progress.append((diag.progress, diag.active))
+        if diag.active:
+            break
+    values = [p for p, _ in progress]
+    assert values[0] < 0.05 and values[-1] == 1.0
+    assert all(b >= a - 1e-9 for a, b in zip(values, values[1:], strict=False))
+    assert not any(active for _, active in progress[:-1])
+    assert 1.3 < 0.002 * len(progress) < 2.0  # π/2 at 1 rad/s
+
+
+def test_fig5_circuit_leaves_net_rx(model):
+    """VVH circuit +Δy, +Δz, −Δy, −Δz: centre back at start, net R_X = Δz(1/R1 − 1/R2)."""
+    dt = 0.002
+    ctl, plant = _setup(model, "VVH")
+    start = plant.object_pose_G.translation.copy()
+    dy, dz = 0.004, 0.006
+    q_dot = np.zeros(9)
+    radii: dict[int, list[float]] = {1: [], 3: []}
+    for phase, (axis, delta) in enumerate([(1, dy), (2, dz), (1, -dy), (2, -dz)]):
+        goal = ctl.object_pose_G.translation.copy()
+        goal[axis] += delta
+        if axis == 1:
+            goal[1] = start[1] + (dy if delta > 0 else 0.0)
+        # T_Z rolls the ball about X on fingers 1, 2: R_X is "don't care" (weight 0) then
+        weights = np.array([1, 1, 1, 0 if axis == 2 else 1, 1, 1.0])
+        for _ in range(800):
+            v = np.clip(8.0 * (goal - ctl.object_pose_G.translation), -0.005, 0.005)
+            if axis == 1:
+                v[2] = 0.0
+            target = Target(np.r_[v, 0.0, 0.0, 0.0], "VVH", weights)
+            cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), target, dt)
+            assert diag.status == "solved"
+            q_dot = cmd.velocity_rad_s
+            plant.step(q_dot, dt, POINT123)
+            if axis == 2:
+                # effective radius: contact 1 to the X axis through the centre
+                d = ctl.last_problem.contacts[1].point_G - plant.object_pose_G.translation
+                radii[phase].append(float(np.hypot(d[1], d[2])))
+    r1, r2 = np.mean(radii[1]), np.mean(radii[3])
+    assert r1 < r2  # +Δy brought the ball toward the X axis: smaller radius going up
+    assert np.linalg.norm(plant.object_pose_G.translation - start) < 5e-5
+    net = pin.log3(plant.object_pose_G.rotation)
+    predicted = dz * (1.0 / r1 - 1.0 / r2)
+    # Rolling up at contacts on +Y of the centre turns the ball about −X in G.
+    assert -net[0] == pytest.approx(predicted, rel=0.02)
+    assert np.linalg.norm(net[1:]) < 1e-6

@@ -1,0 +1,70 @@
+"""Object odometry: twist from joint rates, pose integration, measurement blending."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rollerctl.configurations import nominal_grasp
+from rollerctl.contact import Sphere, contacts, pose_from_position
+from rollerctl.grasp import ContactType, build_grasp
+from rollerctl.model import HandModel
+from rollerctl.odometry import Odometry, integrate_pose, twist_from_joint_rates
+
+R = 0.03
+
+
+@pytest.fixture(scope="module")
+def model() -> HandModel:
+    return HandModel()
+
+
+def _grasp_rows(model, mode, types):
+    g = nominal_grasp(mode, R, model)
+    cs = contacts(model, g.q, Sphere(R), pose_from_position(g.object_position_G))
+    return build_grasp(model, cs, types, g.object_position_G)
+
+
+def test_twist_recovered_from_consistent_joint_rates(model):
+    """Rates that realise a twist under no slip give that twist back (VVx, soft contacts)."""
+    gm = _grasp_rows(model, "VVx", {1: ContactType.SOFT, 2: ContactType.SOFT})
+    nu = np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.4])  # T_Y + R_Z: reachable in VVx
+    theta_dot = np.linalg.lstsq(gm.J_h, gm.G_T @ nu, rcond=None)[0]
+    assert np.allclose(gm.J_h @ theta_dot, gm.G_T @ nu, atol=1e-10)
+    np.testing.assert_allclose(twist_from_joint_rates(gm.J_h, gm.G_T, theta_dot), nu, atol=1e-9)
+
+
+def test_unobservable_direction_taken_from_secondary_rows(model):
+    """Two point contacts miss the roll about their line; a support contact's rows fix it."""
+    types = {1: ContactType.POINT, 2: ContactType.POINT, 3: ContactType.POINT}
+    gm = _grasp_rows(model, "VVH", types)
+    prim, sec = slice(0, 6), slice(6, 9)
+    # the roll about the line through contacts 1 and 2 (Fig. 5's T_Z with R_X)
+    null = np.linalg.svd(gm.G_T[prim])[2][-1]
+    nu = 0.01 * null / np.abs(null).max()
+    theta_dot = np.linalg.lstsq(gm.J_h, gm.G_T @ nu, rcond=None)[0]
+    alone = twist_from_joint_rates(gm.J_h[prim], gm.G_T[prim], theta_dot)
+    assert np.linalg.norm(alone) < 1e-9 * np.linalg.norm(nu) + 1e-12
+    both = twist_from_joint_rates(gm.J_h[prim], gm.G_T[prim], theta_dot, gm.J_h[sec], gm.G_T[sec])
+    np.testing.assert_allclose(both, nu, atol=1e-9)
+
+
+def test_pose_integration_uses_world_angular_velocity():
+    """Integrating ω = (0, 0, 1) rad/s for π/2 s turns X_G into Y_G; the centre moves by v·t."""
+    pose = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.09]))
+    for _ in range(1000):
+        pose = integrate_pose(pose, np.array([0.001, 0, 0, 0, 0, 1.0]), np.pi / 2 / 1000)
+    np.testing.assert_allclose(pose.rotation[:, 0], [0.0, 1.0, 0.0], atol=1e-9)
+    assert pose.translation[0] == pytest.approx(0.001 * np.pi / 2)
+
+
+def test_measurement_blend_moves_a_fraction_toward_it():
+    """Gain 0.25: a quarter of the way in position and in rotation angle; gain 1 replaces."""
+    odo = Odometry(pin.SE3(np.eye(3), np.zeros(3)))
+    measured = pin.SE3(pin.exp3(np.array([0.0, 0.0, 0.4])), np.array([0.01, 0.0, 0.0]))
+    odo.correct(measured, 0.25)
+    np.testing.assert_allclose(odo.pose_G.translation, [0.0025, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(pin.log3(odo.pose_G.rotation), [0, 0, 0.1], atol=1e-12)
+    odo.correct(measured, 1.0)
+    assert np.allclose(odo.pose_G.homogeneous, measured.homogeneous)
