@@ -7,6 +7,8 @@ assembly); the controller only sees the joint state and estimates the object by 
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -42,7 +44,7 @@ def _track(model, mode, nu_d, seconds=2.0, dt=0.002, goal=None, types=SOFT12):
     q_dot = np.zeros(9)
     gaps = []
     diag = None
-    for _ in range(int(round(seconds / dt))):
+    for _ in range(round(seconds / dt)):
         cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(nu_d, goal or mode), dt)
         assert diag.status == "solved"
         q_dot = cmd.velocity_rad_s
@@ -79,7 +81,7 @@ def test_hhx_translation_tracked_within_1_percent(model, axis, speed):
 
 def test_transition_vvv_to_hhx_keeps_contact(model):
     """VVV → HHx: finger 3 leaves, pivots 1, 2 turn ±90° at 1 rad/s; contacts 1, 2 within 0.1 mm."""
-    ctl, plant, _, gaps, diag = _track(model, "VVV", np.zeros(6), seconds=2.0, goal="HHx")
+    _, plant, _, gaps, diag = _track(model, "VVV", np.zeros(6), seconds=2.0, goal="HHx")
     assert diag.active and diag.configuration == "HHx" and diag.progress == 1.0
     assert np.abs(gaps[:, :2]).max() < 1e-4
     theta = plant.theta_rad
@@ -104,7 +106,7 @@ def test_transition_reports_progress(model):
             break
     values = [p for p, _ in progress]
     assert values[0] < 0.05 and values[-1] == 1.0
-    assert all(b >= a - 1e-9 for a, b in zip(values, values[1:], strict=False))
+    assert all(b >= a - 1e-9 for a, b in itertools.pairwise(values))
     assert not any(active for _, active in progress[:-1])
     assert 1.3 < 0.002 * len(progress) < 2.0  # π/2 at 1 rad/s
 
