@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import faulthandler
 import logging
 import math
+import signal
 import sys
 import time
 
@@ -218,12 +220,16 @@ class RateMeter:
 def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
     """The bridge's main loop inside an open node; returns the exit code."""
     notifier = sdnotify.SystemdNotifier()
+    if notifier.socket is not None:  # never let a slow reader of NOTIFY_SOCKET block the loop
+        notifier.socket.setblocking(False)
     commands = node.latest(node.keys.cmd_joints, JointCommand)
     state_pub = node.publisher(node.keys.state_joints)
     period_s = 1.0 / config.rate_hz
     overruns = 0
     exit_code = 0
     last_watchdog = -math.inf
+    tick_ms_mean = window_max_ms = 0.0  # tick work time: running mean, max over 1 s
+    window_start = time.monotonic()
     try:
         loop.open(time.monotonic())
         notifier.notify("READY=1")
@@ -234,6 +240,13 @@ def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
             state = loop.tick(command, now - received_s, now)
             if state is not None:
                 state_pub.put(state)
+            work_ms = (time.monotonic() - now) * 1e3
+            tick_ms_mean += 0.02 * (work_ms - tick_ms_mean)
+            window_max_ms = max(window_max_ms, work_ms)
+            if now - window_start >= 1.0:
+                loop.counters["tick_ms_max"] = window_max_ms
+                window_max_ms, window_start = 0.0, now
+            loop.counters["tick_ms_mean"] = tick_ms_mean
             if now - last_watchdog >= WATCHDOG_PERIOD_S:
                 notifier.notify("WATCHDOG=1")
                 last_watchdog = now
@@ -265,6 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--log-level", default="INFO")
     add_zenoh_arguments(parser)
     args = parser.parse_args(argv)
+    faulthandler.register(signal.SIGUSR1)  # `kill -USR1 <pid>` dumps every thread's stack
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )

@@ -53,6 +53,7 @@ class DynamixelConfig:
     current_limit_a: float = XM430_MAX_CURRENT_A
     default_effort_nm: float = 1.0  # grip torque when a command carries effort 0
     reboot_on_hardware_error: bool = False  # True: the bridge reboots a servo in error
+    max_consecutive_errors: int = 3  # failed sync reads in a row before the bus is faulted
 
 
 @dataclass(frozen=True)
@@ -208,6 +209,9 @@ def parse_config(data: dict[str, Any]) -> BridgeConfig:
         ),
         default_effort_nm=dxl.get("default_effort_nm", float, 1.0, check=_non_negative),
         reboot_on_hardware_error=dxl.get("reboot_on_hardware_error", bool, False),
+        max_consecutive_errors=dxl.get(
+            "max_consecutive_errors", int, 3, check=lambda v: "" if 1 <= v <= 20 else "not 1..20"
+        ),
     )
     dxl.no_unknown()
 

@@ -14,9 +14,9 @@ from services.drivers.base import DeviceFault, JointMap, JointTarget
 from services.drivers.dynamixel import DynamixelDriver
 from services.drivers.mcu import McuDriver
 
-# The emulator is a Python process on a shared CI machine: give its replies 10 ms of USB
+# The emulator is a Python process on a shared CI machine: give its replies 16 ms of USB
 # latency budget (the SDK waits 2 x latency + 2 ms), the robot uses 1 ms.
-LATENCY_MS = 10.0
+LATENCY_MS = 16.0
 
 
 def _joint(name: str, address: int, direction: int = 1, offset: float = 0.0) -> JointConfig:
@@ -34,7 +34,7 @@ def dxl(tmp_path):
             _joint("proximal_3", 3, offset=0.1),
         ]
         driver = DynamixelDriver(
-            DynamixelConfig(port=link, bus_watchdog_ms=100, latency_timer_ms=LATENCY_MS), joints
+            DynamixelConfig(port=link, bus_watchdog_ms=200, latency_timer_ms=LATENCY_MS), joints
         )
         driver.open()
         yield emu, driver
@@ -69,7 +69,7 @@ def test_xm430_setup_registers(dxl):
         assert servo["operating_mode"] == 5
         assert servo["return_delay"] == 0
         assert servo["torque_enable"] == 1
-        assert servo["bus_watchdog"] == 5  # 100 ms / 20 ms
+        assert servo["bus_watchdog"] == 10  # 200 ms / 20 ms
         assert servo["indirect_address"][:6] == [102, 103, 116, 117, 118, 119]
         assert servo["indirect_address"][6:8] == [70, 98]
         assert servo["n_refused"] == 0
@@ -129,30 +129,37 @@ def test_xm430_overload_is_a_named_fault_and_needs_a_power_cycle(dxl):
 
 
 def test_xm430_silent_servo_and_corrupt_reply(dxl):
-    """A servo that stops answering and a reply with a bad CRC are faults naming the servo."""
+    """One lost/corrupt reply is counted; three in a row are a fault naming the servo."""
     emu, driver = dxl
     emu.command("silence 3")
-    with pytest.raises(DeviceFault, match="proximal_3"):
+    assert driver.read() == {} and driver.read() == {}  # counted, not yet a fault
+    with pytest.raises(DeviceFault, match=r"proximal_3 \(id 3\) in 3 consecutive"):
         driver.read()
     emu.command("unsilence 3")
-    driver.read()
+    driver.open()  # what the bridge does to recover (its watchdog may have tripped meanwhile)
+    assert len(driver.read()) == 3
+    errors = driver.counters()["dxl_comm_errors"]
     emu.command("corrupt 1")
+    assert driver.read() == {}
+    assert len(driver.read()) == 3
+    assert driver.counters()["dxl_comm_errors"] == errors + 1
+    emu.command("corrupt 9")  # 3 sync reads x 3 status packets
+    driver.read(), driver.read()
     with pytest.raises(DeviceFault, match="proximal_1"):
         driver.read()
-    driver.read()
 
 
 def test_xm430_bus_watchdog_trips_when_the_host_goes_silent(dxl):
     """Silent host: the servo's watchdog trips, goals are refused, the driver says so."""
     emu, driver = dxl
-    time.sleep(0.3)
+    time.sleep(0.5)
     assert all(s["bus_watchdog"] == 0xFF for s in _servos(emu).values())
     driver.write({"proximal_1": JointTarget(0.3, 0.0, 1.0)})
     with pytest.raises(DeviceFault, match="watchdog"):
         driver.read()
     driver.open()  # recovery re-arms it
     driver.read()
-    assert all(s["bus_watchdog"] == 5 for s in _servos(emu).values())
+    assert all(s["bus_watchdog"] == 10 for s in _servos(emu).values())
 
 
 def test_xm430_port_vanishes_and_returns(dxl):

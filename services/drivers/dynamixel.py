@@ -11,7 +11,10 @@ itself if the bridge goes silent).
 
 Per tick: one GroupSyncWrite (write block, all servos) and one GroupSyncRead (read block,
 all servos) — two bus transactions whatever the number of servos. A non-zero Hardware
-Error Status, a servo that does not answer or a corrupt reply raises :class:`DeviceFault`.
+Error Status, a tripped Bus Watchdog, a serial error, or ``max_consecutive_errors`` failed
+sync reads in a row (a servo that does not answer, corrupt replies) raise
+:class:`DeviceFault`; a single lost or corrupt reply is counted and that tick measures
+nothing (a bus is never perfectly clean; three in a row is 15 ms at 200 Hz).
 
 USB latency: the FTDI chip of the U2D2 buffers for ``latency_timer`` ms (16 by default)
 before it sends a USB packet, which caps a read transaction at ~60 Hz. The udev rule in
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import os
+import select
 from pathlib import Path
 
 import dynamixel_sdk
@@ -35,6 +39,7 @@ from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
 log = logging.getLogger(__name__)
 PROTOCOL_VERSION = 2.0
 COMM_SUCCESS = dynamixel_sdk.COMM_SUCCESS
+READ_WAIT_S = 0.0005  # [s] longest wait per empty poll of the port
 SETUP_ATTEMPTS = 3  # tries of each set-up read/write before the servo is declared absent
 
 
@@ -43,6 +48,22 @@ def usb_latency_timer_path(port: str) -> Path | None:
     tty = Path(os.path.realpath(port)).name
     path = Path("/sys/bus/usb-serial/devices") / tty / "latency_timer"
     return path if path.exists() else None
+
+
+class _WaitingPortHandler(dynamixel_sdk.PortHandler):
+    """The SDK's port, but waiting for bytes in ``select`` instead of spinning a core.
+
+    The SDK polls ``read()`` in a busy loop until a reply or its timeout; on a small robot
+    computer that spinning competes with everything else (and, in tests, with the emulator
+    that must answer). Waiting up to 0.5 ms per empty poll keeps the latency and frees the CPU.
+    """
+
+    def readPort(self, length: int) -> bytes:
+        """Read up to ``length`` bytes; when none are there yet, wait ≤ 0.5 ms for some."""
+        data = self.ser.read(length)
+        if not data:
+            select.select([self.ser.fileno()], [], [], READ_WAIT_S)
+        return data
 
 
 class DynamixelDriver(Driver):
@@ -62,6 +83,7 @@ class DynamixelDriver(Driver):
         self._goal_current: dict[str, int] = {}
         self._last: dict[str, JointReading] = {}
         self.comm_errors = 0
+        self._misses = 0  # consecutive failed sync reads
         self.hardware_errors = 0
         self.transactions = 0
         self.latency_timer_ms: int | None = None
@@ -132,6 +154,7 @@ class DynamixelDriver(Driver):
     def open(self) -> None:
         """Open the port and configure every servo (see the module docstring)."""
         self.close()
+        self._misses = 0
         path = usb_latency_timer_path(self.config.port)
         if path is not None:
             try:
@@ -147,7 +170,7 @@ class DynamixelDriver(Driver):
                     self.latency_timer_ms,
                     error,
                 )
-        port = dynamixel_sdk.PortHandler(self.config.port)
+        port = _WaitingPortHandler(self.config.port)
         try:
             opened = port.openPort() and port.setBaudRate(self.config.baudrate)
         except Exception as error:  # pyserial: SerialException/OSError
@@ -294,10 +317,15 @@ class DynamixelDriver(Driver):
                 None,
             )
             where = f"{silent} (id {self._ids[silent]})" if silent else "a servo"
+            self._misses += 1
+            if self._misses < self.config.max_consecutive_errors:
+                return {}  # one lost or corrupt reply: nothing measured this tick, not a fault
             raise self._fault(
-                f"sync read: no valid reply from {where}: {self._packet.getTxRxResult(result)}",
+                f"sync read: no valid reply from {where} in {self._misses} consecutive "
+                f"reads: {self._packet.getTxRxResult(result)}",
                 (silent,) if silent else self.joints,
             )
+        self._misses = 0
         readings: dict[str, JointReading] = {}
         for name, dxl_id in self._ids.items():
             joint = self._joints[name]

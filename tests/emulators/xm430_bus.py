@@ -356,11 +356,14 @@ def main() -> int:
     bus = Bus(servos, device)
     stdin_fd = sys.stdin.fileno()
     print(json.dumps({"ready": True, "link": args.link}), flush=True)
-    last = time.monotonic()
+    last = last_loop = time.monotonic()
     while True:
         fds = [stdin_fd] + ([device.master_fd] if device.master_fd is not None else [])
         readable, _, _ = select.select(fds, [], [], args.period)
         now = time.monotonic()
+        if now - last_loop > 0.01:
+            bus.trace.append(f"{now:.4f} loop gap {1e3 * (now - last_loop):.1f} ms")
+        last_loop = now
         if device.master_fd is not None and device.master_fd in readable:
             bus.feed(device.read(), now)
         if stdin_fd in readable:

@@ -1,0 +1,334 @@
+"""``rollerctl bridge`` as its own process, over Zenoh on loopback, against both emulators.
+
+One bridge runs for the whole module (start-up costs ~1 s); the tests run in file order and
+each leaves the rig healthy (faults injected are cleared and recovery is awaited).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from emulators.harness import EmulatorProcess, bridge_config_text
+
+from rollerctl.messages import JointCommand, JointState, Status
+from rollerctl.transport import Keys, MessagePublisher, make_config, open_session, subscribe_latest
+
+pytestmark = pytest.mark.integration
+ROOT = Path(__file__).resolve().parent.parent
+PREFIX = "rollerctl/test_bridge"
+KEYS = Keys(PREFIX)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait(predicate, timeout_s: float, what: str, poll_s: float = 0.01):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+class Rig:
+    """Emulators + bridge process + a test session (hub) on one loopback port."""
+
+    def __init__(self, tmp: Path) -> None:
+        self.dxl = EmulatorProcess("xm430_bus.py", str(tmp / "ttyDXL"), "--ids", "1,2,3")
+        self.mcu = EmulatorProcess("mcu_emulator.py", str(tmp / "ttyMCU"))
+        config = tmp / "bridge.toml"
+        config.write_text(bridge_config_text(self.dxl.link_path, self.mcu.link_path))
+        self.port = _free_port()
+        self.hub = f"tcp/127.0.0.1:{self.port}"
+        self.session = open_session(make_config(listen=[self.hub]))
+        self.state, self._sub_state = subscribe_latest(self.session, KEYS.state_joints, JointState)
+        self.status, self._sub_status = subscribe_latest(
+            self.session, KEYS.status("bridge"), Status
+        )
+        self.cmd = MessagePublisher(self.session, KEYS.cmd_joints)
+        self.notify_path = str(tmp / "notify.sock")
+        self.notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.notify.bind(self.notify_path)
+        self.notify.setblocking(False)
+        env = dict(os.environ, NOTIFY_SOCKET=self.notify_path, PYTHONPATH=str(ROOT))
+        self.log_path = tmp / "bridge.log"
+        self._log = self.log_path.open("w")
+        self.bridge = subprocess.Popen(
+            [
+                *(sys.executable, "-m", "rollerctl.cli", "bridge", "--config", str(config)),
+                *("--connect", self.hub, "--prefix", PREFIX, "--log-level", "WARNING"),
+            ],
+            cwd=ROOT,
+            env=env,
+            stderr=self._log,
+        )
+        _wait(lambda: self.state.get() is not None, 20.0, "the first state/joints")
+
+    def notifications(self) -> list[str]:
+        """sd_notify messages received so far."""
+        out = []
+        while True:
+            try:
+                out.append(self.notify.recv(4096).decode())
+            except BlockingIOError:
+                return out
+
+    def firmware(self) -> dict:
+        """Microcontroller emulator state."""
+        return self.mcu.command("state")
+
+    def servos(self) -> dict:
+        """XM430 emulator registers per ID."""
+        return self.dxl.command("state")["servos"]
+
+    def send(self, **joints: tuple[float, float, float]) -> None:
+        """Publish one cmd/joints (name -> (position, velocity, effort))."""
+        names = list(joints)
+        self.cmd.put(
+            JointCommand(
+                name=names,
+                position=[joints[n][0] for n in names],
+                velocity=[joints[n][1] for n in names],
+                effort=[joints[n][2] for n in names],
+            )
+        )
+
+    def stream(self, duration_s: float, period_s: float = 0.01, **joints) -> None:
+        """Publish the same command at 1/period_s Hz for duration_s."""
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            self.send(**joints)
+            time.sleep(period_s)
+
+    def bridge_status(self, since: float = 0.0) -> Status:
+        """The next status/bridge received after ``since`` (monotonic)."""
+
+        def newer():
+            msg, t = self.status.get_with_time()
+            return msg if msg is not None and t > since else None
+
+        return _wait(newer, 3.0, "a status/bridge message")
+
+    def close(self) -> None:
+        """Stop everything (the bridge with SIGTERM if still running)."""
+        if self.bridge.poll() is None:
+            self.bridge.send_signal(signal.SIGTERM)
+            try:
+                self.bridge.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.bridge.kill()
+                self.bridge.wait()
+        for sub in (self._sub_state, self._sub_status):
+            sub.undeclare()
+        self.session.close()
+        self.dxl.close()
+        self.mcu.close()
+        self.notify.close()
+        self._log.close()
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    """The running rig."""
+    rig = Rig(tmp_path_factory.mktemp("bridge"))
+    yield rig
+    rig.close()
+
+
+MOVE = {
+    "proximal_1": (0.4, 0.0, 1.5),
+    "proximal_3": (2.0, 0.0, 50.0),  # beyond 60° and beyond 4.1 N·m: clamped
+    "pivot_1": (0.6, 0.0, 0.0),
+    "pivot_2": (1.0, 0.0, 0.0),  # finger 2's pivot lives in [-90°, 0°]: clamped to 0
+    "roller_1": (0.0, 3.0, 0.0),
+    "roller_3": (0.0, 50.0, 0.0),  # beyond 10 rad/s: clamped
+}
+
+
+def _pulse(rad: float) -> int:
+    return 2048 + round(rad * 4096 / (2 * math.pi))
+
+
+def test_ready_and_watchdog_notifications(rig):
+    """Under a NOTIFY_SOCKET the bridge sends READY=1, then WATCHDOG=1 from its loop."""
+    messages = _wait(lambda: rig.notifications() or None, 3.0, "sd_notify")
+    time.sleep(0.3)
+    messages += rig.notifications()
+    assert messages[0] == "READY=1"
+    assert messages.count("WATCHDOG=1") >= 2
+
+
+def test_commands_reach_the_registers_clamped_and_state_comes_back(rig):
+    """Targets reach XM430 registers and firmware with scaling, clamped; state/joints follows."""
+
+    def arrived():
+        rig.stream(0.1, **MOVE)
+        servos, firmware = rig.servos(), rig.firmware()
+        ok = firmware["roller_cmd_mrad_s"] == [3000, 0, 10000]
+        return (servos, firmware) if ok and servos["1"]["present_position"] > 2200 else None
+
+    servos, firmware = _wait(arrived, 10.0, "the command at the devices")
+    state = rig.state.get().as_dict()
+    assert servos["1"]["goal_position"] == _pulse(0.4)
+    assert servos["1"]["goal_current"] == round(1.5 / 1.78 / 2.69e-3)
+    assert servos["3"]["goal_position"] == _pulse(math.radians(60.0))
+    assert servos["3"]["goal_current"] == round(2.0 / 2.69e-3)  # current_limit_a = 2.0 A
+    assert all(s["n_refused"] == 0 for s in servos.values())
+    assert firmware["pivot_mrad"][:2] == [600, 0]
+    assert set(state) == set(MOVE) | {"proximal_2", "pivot_3", "roller_2"}
+    assert state["proximal_1"][0] == pytest.approx(0.4, abs=0.05)
+    assert state["pivot_1"][0] == pytest.approx(0.6)
+    assert state["roller_1"][1] == pytest.approx(3.0)
+    assert state["roller_1"][0] > 0.1  # encoder odometry advanced
+    status = rig.bridge_status(time.monotonic())
+    assert status.counters["clamped_values"] > 0
+
+
+def test_stale_commands_stop_the_rollers_and_hold_positions(rig):
+    """No cmd/joints for > 0.1 s: rollers stop, proximal and pivot targets are held."""
+    rig.stream(0.3, **MOVE)
+    before = rig.firmware()
+    assert before["roller_cmd_mrad_s"][0] == 3000
+    time.sleep(0.3)
+    firmware, servos = rig.firmware(), rig.servos()
+    assert firmware["roller_cmd_mrad_s"] == [0, 0, 0]
+    assert firmware["pivot_mrad"][0] == 600
+    # stopped by the bridge, not by the firmware's own heartbeat watchdog
+    assert firmware["heartbeat_trips"] == before["heartbeat_trips"]
+    assert servos["1"]["goal_position"] == _pulse(0.4)
+    status = rig.bridge_status(time.monotonic())
+    assert "no fresh cmd/joints" in status.detail
+
+
+PUBLISHER = textwrap.dedent(
+    """
+    import sys, time
+    from rollerctl.messages import JointCommand
+    from rollerctl.transport import MessagePublisher, make_config, open_session
+    session = open_session(make_config(connect=[sys.argv[1]]))
+    pub = MessagePublisher(session, sys.argv[2])
+    while True:
+        pub.put(JointCommand(name=["roller_2"], position=[0.0], velocity=[4.0], effort=[0.0]))
+        time.sleep(0.01)
+    """
+)
+
+
+def test_sigkilled_publisher_leaves_rollers_stopped_within_100_ms(rig):
+    """A cmd/joints publisher killed with SIGKILL: rollers stopped at the device in < 0.1 s."""
+    proc = subprocess.Popen(
+        [sys.executable, "-c", PUBLISHER, rig.hub, KEYS.cmd_joints],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
+    try:
+        _wait(lambda: rig.firmware()["roller_cmd_mrad_s"][1] == -4000, 15.0, "roller_2 moving")
+        time.sleep(0.2)
+        killed_at = time.monotonic()
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    time.sleep(0.3)
+    firmware = rig.firmware()
+    assert firmware["roller_cmd_mrad_s"] == [0, 0, 0]
+    latency_s = firmware["last_stop_time"] - killed_at
+    print(f"SIGKILL -> rollers stopped at the firmware: {latency_s * 1e3:.1f} ms")
+    assert 0.0 < latency_s < 0.1
+
+
+def _healthy(rig) -> None:
+    """Wait (commanding) until the bridge reports ok and the rollers run."""
+
+    def ok():
+        rig.stream(0.05, **MOVE)
+        msg, t = rig.status.get_with_time()
+        fresh = msg is not None and t > time.monotonic() - 0.3 and msg.state == "ok"
+        return fresh and rig.firmware()["roller_cmd_mrad_s"] == [3000, 0, 10000]
+
+    _wait(ok, 10.0, "a healthy, commanding bridge", poll_s=0.0)
+
+
+def _fault_cycle(rig, inject: str, clear: str, emulator, expect: str) -> None:
+    _healthy(rig)
+    goal_before = rig.servos()["1"]["goal_position"]
+    emulator.command(inject)
+
+    def faulted():
+        rig.stream(0.05, **MOVE)  # a controller keeps commanding through the fault
+        msg, t = rig.status.get_with_time()
+        recent = msg is not None and t > time.monotonic() - 0.3
+        return msg if recent and msg.state == "fault" and expect in msg.detail else None
+
+    status = _wait(faulted, 5.0, f"a fault status for {inject}", poll_s=0.0)
+    assert "rollers stopped" in status.detail
+    rig.stream(0.3, **MOVE)
+    assert rig.bridge.poll() is None  # nothing crashed
+    assert rig.firmware()["roller_cmd_mrad_s"] == [0, 0, 0]  # commanded, yet stopped
+    assert rig.servos()["1"]["goal_position"] == goal_before  # proximal 1 holds
+    emulator.command(clear)
+    _healthy(rig)  # recovery when the device returns
+
+
+def test_overload_fault_and_recovery(rig):
+    """Overload bit on servo 2: fault named, rollers stopped, others hold; power-cycle recovers."""
+    _fault_cycle(rig, "overload 2", "clear 2", rig.dxl, "overload")
+
+
+def test_silent_servo_fault_and_recovery(rig):
+    """A servo that stops answering: fault naming it; it answers again: recovery."""
+    _fault_cycle(rig, "silence 3", "unsilence 3", rig.dxl, "proximal_3")
+
+
+def test_dynamixel_port_vanishes_and_returns(rig):
+    """The U2D2 unplugged: fault, rollers stopped by the bridge; plugged back: recovery."""
+    _fault_cycle(rig, "vanish", "restore", rig.dxl, "dynamixel")
+
+
+def test_microcontroller_port_vanishes_and_returns(rig):
+    """The microcontroller unplugged: fault, its firmware stops the rollers; back: recovery."""
+    _fault_cycle(rig, "vanish", "restore", rig.mcu, "mcu")
+    assert rig.firmware()["heartbeat_trips"] >= 1
+
+
+def test_corrupted_packets_fault_and_recover(rig):
+    """A burst of corrupt status packets: fault, rollers stopped; clean again: recovery."""
+    _fault_cycle(rig, "corrupt 100000", "corrupt 0", rig.dxl, "consecutive")
+    assert rig.bridge_status(time.monotonic()).counters["dxl_comm_errors"] >= 3
+
+
+def test_loop_rate(rig):
+    """The loop runs near its 200 Hz against the emulators (reported in status)."""
+    _healthy(rig)
+    rig.stream(1.2, **MOVE)
+    counters = rig.bridge_status(time.monotonic()).counters
+    print(
+        f"bridge loop: {counters['loop_hz']:.1f} Hz, tick work mean "
+        f"{counters['tick_ms_mean']:.2f} ms, max {counters['tick_ms_max']:.1f} ms"
+    )
+    assert counters["loop_hz"] > 100  # generous: CI machines deschedule processes
+
+
+def test_sigterm_sends_stop_and_exits_cleanly(rig):
+    """SIGTERM while commanding: STOP frames reach the firmware, the bridge exits 0."""
+    rig.stream(0.3, **MOVE)
+    stops_before = rig.firmware()["by_type"].get("0x12", 0)
+    rig.bridge.send_signal(signal.SIGTERM)
+    assert rig.bridge.wait(timeout=5) == 0
+    firmware = rig.firmware()
+    assert firmware["roller_cmd_mrad_s"] == [0, 0, 0]
+    assert firmware["by_type"].get("0x12", 0) >= stops_before + 3
+    assert "Traceback" not in rig.log_path.read_text()
