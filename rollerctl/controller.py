@@ -102,7 +102,7 @@ class ControllerSettings:
     open_proximal_rad: float = math.radians(-25.0)  # unused fingers open to here
     open_rate_rad_s: float = 1.0
     preload_rad: float = math.radians(3.0)  # proximal target pressed into the object
-    eps_abs: float = 1e-9
+    eps_abs: float = 1e-7
     max_iter: int = 200
 
 
@@ -276,7 +276,7 @@ def _contact_rows(
     return j_rows, g_rows
 
 
-def build_problem(
+def build_problem_plain(
     model: HandModel,
     state: ControllerState,
     target: Target,
@@ -284,7 +284,9 @@ def build_problem(
     settings: ControllerSettings = DEFAULT_SETTINGS,
     update: bool = True,
 ) -> QPProblem:
-    """Assemble one tick's QP (the model is updated at ``state.theta_rad`` unless told not to).
+    """The readable, per-contact assembly of one tick's QP (tests check the fast one by it).
+
+    Same arguments and result as :func:`build_problem`.
 
     Args:
         model: the hand model.
@@ -446,6 +448,362 @@ def build_problem(
         drive_G_T=np.vstack(drive_g) if drive_g else np.zeros((0, N_NU)),
         support_J=np.vstack(support_j) if support_j else np.zeros((0, N_Q)),
         support_G_T=np.vstack(support_g) if support_g else np.zeros((0, N_NU)),
+        pivot_error_rad=pivot_error,
+        approach_gap_m=approach_gap,
+        proximal_closing=closing,
+    )
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """The tick-independent structure of the QP for a (source, goal) pair of configurations."""
+
+    roles: dict[int, Role]
+    in_transition: bool
+    contact_fingers: tuple[int, ...]  # fingers whose contact is computed
+    contact_rows: np.ndarray  # indices into the stacked (K·4) contact rows → hard rows
+    normal_slots: np.ndarray  # per contact finger: its normal row's position in A, or -1
+    drive_rows: np.ndarray  # indices into the stacked contact rows: odometry primary rows
+    support_rows: np.ndarray  # support fingers' linear rows (odometry secondary rows)
+    support_soft: np.ndarray  # support fingers' tangential + spin rows (soft)
+    support_soft_w: np.ndarray  # their weights
+    approach: np.ndarray  # positions (in contact_fingers) of joining fingers
+    fixed_index: np.ndarray  # joint index of each fixed-rate row
+    fixed_kind: np.ndarray  # 0: zero rate, 1: pivot hold, 2: open proximal
+    fixed_target: np.ndarray  # pivot target [rad] (kind 1)
+    fixed_rows: np.ndarray  # (F, 15) unit rows
+    sync_rows: np.ndarray  # (S, 15)
+    drive_pivots: np.ndarray  # transition: pivots driven softly
+    drive_targets: np.ndarray
+    error_pivots: np.ndarray  # pivots whose error counts for the progress
+    error_targets: np.ndarray
+    proximal_of: np.ndarray  # per contact finger: its proximal joint index
+    labels: list[str]
+
+
+_LAYOUTS: dict[tuple[str, str, ControllerSettings], _Layout] = {}
+
+
+def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
+    """Cached :class:`_Layout` (pure function of its arguments)."""
+    key = (source, goal_name, s)
+    cached = _LAYOUTS.get(key)
+    if cached is not None:
+        return cached
+    goal = configuration(goal_name)
+    roles = transition_roles(source, goal.name)
+    in_transition = goal.name != source
+    w_lin = 1.0 / s.length_scale_m**2
+    fingers = tuple(i for i in FINGERS if roles[i] is not Role.OPEN)
+    contact_rows: list[int] = []
+    labels: list[str] = []
+    normal_slots: list[int] = []
+    drive_rows: list[int] = []
+    support_rows: list[int] = []
+    support_soft: list[int] = []
+    support_w: list[float] = []
+    approach: list[int] = []
+    for k, i in enumerate(fingers):
+        base = 4 * k
+        role = roles[i]
+        if role is Role.DRIVE:
+            picks = (0, 1, 2, 3)
+            drive_rows += [base + r for r in picks]
+        elif role is Role.DRIVE_POINT:
+            picks = (0, 1, 2)
+            drive_rows += [base + r for r in picks]
+        elif role is Role.SUPPORT:
+            picks = (2,)
+            support_rows += [base, base + 1, base + 2]
+            support_soft += [base, base + 1, base + 3]
+            support_w += [s.slip_weight * w_lin, s.slip_weight * w_lin, s.spin_weight]
+        else:
+            picks = ()
+            approach.append(k)
+        normal_slots.append(len(contact_rows) + picks.index(2) if 2 in picks else -1)
+        names = ("t1", "t2", "n", "spin")
+        contact_rows += [base + r for r in picks]
+        labels += [f"noslip/{i}/{names[r]}" for r in picks]
+    pivots = pivot_targets(goal)
+    moving = set(goal.moving_joints().tolist())
+    f_index: list[int] = []
+    f_kind: list[int] = []
+    f_target: list[float] = []
+    d_piv: list[int] = []
+    d_tgt: list[float] = []
+    e_piv: list[int] = []
+    e_tgt: list[float] = []
+
+    def fix(j: int, kind: int, tgt: float = 0.0) -> None:
+        f_index.append(j)
+        f_kind.append(kind)
+        f_target.append(tgt)
+        labels.append(f"fix/{JOINT_NAMES[j]}")
+
+    for k, i in enumerate(FINGERS):
+        jp, jr, jx = int(PIVOT_IDX[k]), int(ROLLER_IDX[k]), int(PROXIMAL_IDX[k])
+        tgt = pivots[i]
+        if roles[i] is Role.OPEN:
+            fix(jx, 2)
+            fix(jr, 0)
+            fix(jp, 1, 0.0 if tgt is None else tgt)
+            continue
+        if not in_transition:
+            for j in (jx, jr):
+                if j not in moving:
+                    fix(j, 0)
+        if tgt is None:
+            continue
+        e_piv.append(jp)
+        e_tgt.append(tgt)
+        if in_transition:
+            d_piv.append(jp)
+            d_tgt.append(tgt)
+        else:
+            fix(jp, 1, tgt)
+    sync: list[np.ndarray] = []
+    p_fingers = [i for i in FINGERS if pivots[i] is None and roles[i] is not Role.OPEN]
+    if len(p_fingers) >= 2 and not in_transition:
+        ref = p_fingers[0]
+        for i in p_fingers[1:]:
+            row = np.zeros(N_X)
+            row[PIVOT_IDX[ref - 1]] = math.copysign(1.0, H_PIVOT_RAD[ref])
+            row[PIVOT_IDX[i - 1]] = -math.copysign(1.0, H_PIVOT_RAD[i])
+            sync.append(row)
+            labels.append("sync/pivots")
+    fixed_rows = np.zeros((len(f_index), N_X))
+    fixed_rows[np.arange(len(f_index)), f_index] = 1.0
+    ints = lambda v: np.array(v, dtype=int)  # noqa: E731
+    layout = _Layout(
+        roles=roles,
+        in_transition=in_transition,
+        contact_fingers=fingers,
+        contact_rows=ints(contact_rows),
+        normal_slots=ints(normal_slots),
+        drive_rows=ints(drive_rows),
+        support_rows=ints(support_rows),
+        support_soft=ints(support_soft),
+        support_soft_w=np.array(support_w),
+        approach=ints(approach),
+        fixed_index=ints(f_index),
+        fixed_kind=ints(f_kind),
+        fixed_target=np.array(f_target),
+        fixed_rows=fixed_rows,
+        sync_rows=np.array(sync).reshape(-1, N_X),
+        drive_pivots=ints(d_piv),
+        drive_targets=np.array(d_tgt),
+        error_pivots=ints(e_piv),
+        error_targets=np.array(e_tgt),
+        proximal_of=ints([PROXIMAL_IDX[i - 1] for i in fingers]),
+        labels=labels,
+    )
+    _LAYOUTS[key] = layout
+    return layout
+
+
+def _skew_batch(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (K×3×3) of K vectors (K×3)."""
+    out = np.zeros((len(v), 3, 3))
+    out[:, 0, 1] = -v[:, 2]
+    out[:, 0, 2] = v[:, 1]
+    out[:, 1, 0] = v[:, 2]
+    out[:, 1, 2] = -v[:, 0]
+    out[:, 2, 0] = -v[:, 1]
+    out[:, 2, 1] = v[:, 0]
+    return out
+
+
+def _sphere_contacts(
+    radius_m: float, centre: np.ndarray, c: np.ndarray, axis: np.ndarray, r: float, half: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Side contacts of a sphere with K rollers at once: points, normals, gaps, axial, on_side."""
+    rel = centre - c
+    axial = np.einsum("ij,ij->i", axis, rel)
+    radial = rel - axial[:, None] * axis
+    rho = np.sqrt(np.einsum("ij,ij->i", radial, radial))
+    normal = radial / rho[:, None]
+    point = c + axial[:, None] * axis + r * normal
+    return point, normal, rho - r - radius_m, axial, np.abs(axial) <= half
+
+
+def build_problem(
+    model: HandModel,
+    state: ControllerState,
+    target: Target,
+    dt: float,
+    settings: ControllerSettings = DEFAULT_SETTINGS,
+    update: bool = True,
+) -> QPProblem:
+    """Assemble one tick's QP (the model is updated at ``state.theta_rad`` unless told not to).
+
+    Vectorised over the contacts, with the tick-independent structure cached per pair of
+    configurations; :func:`build_problem_plain` is the same problem written per contact.
+
+    Args:
+        model: the hand model.
+        state: joint angles, object estimate, active configuration.
+        target: desired twist and configuration (a different configuration than
+            ``state.active`` means a transition toward it).
+        dt: tick period [s].
+        settings: weights and gains.
+        update: recompute the kinematics (False when the caller already did at this θ).
+
+    Raises:
+        UnknownConfiguration: the target names no configuration.
+        ContactError: a contact's geometry is degenerate.
+    """
+    s = settings
+    theta = state.theta_rad
+    lay = _layout(state.active, target.configuration, s)
+    if update:
+        model.update(theta)
+    pose = state.object_pose_G
+    centre = pose.translation
+    hp = model.params
+    fingers = lay.contact_fingers
+    n_c = len(fingers)
+
+    H = np.zeros((N_X, N_X))
+    g = np.zeros(N_X)
+    diag = H.reshape(-1)[:: N_X + 1]  # a view on H's diagonal
+    w_twist = np.empty(N_NU)
+    w_twist[:3] = 1.0 / s.length_scale_m**2
+    w_twist[3:] = 1.0
+    if target.weights is not None:
+        w_twist *= np.asarray(target.weights, dtype=float)
+    diag[:N_Q] = s.regularisation
+    diag[N_Q:] = w_twist
+    g[N_Q:] = -w_twist * np.asarray(target.twist, dtype=float)
+
+    lb = np.empty(N_X)
+    ub = np.empty(N_X)
+    lb[:N_Q], ub[:N_Q] = _bounds(model, theta, dt)
+    lb[N_Q:], ub[N_Q:] = -NU_BOUND, NU_BOUND
+
+    contacts_out: dict[int, Contact] = {}
+    if n_c:
+        places = [model.roller_placement(i) for i in fingers]
+        c = np.array([pl.translation for pl in places])
+        axis = np.array([pl.rotation[:, 2] for pl in places])
+        jac = np.array([model.roller_jacobian(i) for i in fingers])  # (K, 6, 9)
+        if isinstance(state.shape, Sphere):
+            point, normal, gap, axial, side = _sphere_contacts(
+                state.shape.radius_m, centre, c, axis, hp.roller_radius, 0.5 * hp.roller_length
+            )
+            if np.min(np.abs(gap + state.shape.radius_m + hp.roller_radius)) < 1e-12:
+                raise ContactError("object centre on a roller axis")
+        else:
+            side = np.zeros(n_c, dtype=bool)
+        if not np.all(side):  # off the roller's end (or another shape): the exact method
+            cs = [
+                state.shape.contact_with_roller(
+                    pose, places[k], hp.roller_radius, hp.roller_length, i
+                )
+                for k, i in enumerate(fingers)
+            ]
+            point = np.array([x.point_G for x in cs])
+            normal = np.array([x.normal_G for x in cs])
+            gap = np.array([x.gap_m for x in cs])
+            contacts_out = {x.finger: x for x in cs}
+        else:
+            obj = centre - state.shape.radius_m * normal
+            contacts_out = {
+                i: Contact(i, point[k], obj[k], normal[k], float(gap[k]), float(axial[k]), True)
+                for k, i in enumerate(fingers)
+            }
+        # Contact frames [t1, t2, n] as rows (same convention as grasp.contact_frame).
+        nx, ny, nz = normal[:, 0], normal[:, 1], normal[:, 2]
+        use_z = np.abs(nz) < 0.9
+        t1 = np.zeros((n_c, 3))
+        t1[:, 0] = np.where(use_z, -ny, 0.0)
+        t1[:, 1] = np.where(use_z, nx, -nz)
+        t1[:, 2] = np.where(use_z, 0.0, ny)
+        t1 /= np.sqrt(np.einsum("ij,ij->i", t1, t1))[:, None]
+        rt = np.empty((n_c, 3, 3))
+        rt[:, 0] = t1
+        rt[:, 1, 0] = ny * t1[:, 2] - nz * t1[:, 1]  # n × t1 (np.cross is slow on small arrays)
+        rt[:, 1, 1] = nz * t1[:, 0] - nx * t1[:, 2]
+        rt[:, 1, 2] = nx * t1[:, 1] - ny * t1[:, 0]
+        rt[:, 2] = normal
+        jv, jw = jac[:, :3], jac[:, 3:]
+        rows = np.zeros((n_c, 4, N_X))
+        # roller material point at the contact: tᵀ(J_v − [e]× J_ω)
+        rows[:, :3, :N_Q] = rt @ (jv - _skew_batch(point - c) @ jw)
+        rows[:, 3, :N_Q] = np.einsum("kj,kjn->kn", normal, jw)
+        # object point: tᵀ(v + ω × d) = tᵀ v − tᵀ[d]× ω; spin: nᵀ ω. Rows carry −Gᵀ.
+        rows[:, :3, N_Q : N_Q + 3] = -rt
+        rows[:, :3, N_Q + 3 :] = rt @ _skew_batch(point - centre)
+        rows[:, 3, N_Q + 3 :] = -normal
+        flat = rows.reshape(-1, N_X)
+        a_contact = flat[lay.contact_rows]
+        b_contact = np.zeros(len(lay.contact_rows))
+        gap_rate = np.clip(s.gap_gain * gap / dt, -s.gap_rate_max_m_s, s.gap_rate_max_m_s)
+        has = lay.normal_slots >= 0
+        b_contact[lay.normal_slots[has]] = gap_rate[has]
+        if len(lay.support_soft):
+            soft = flat[lay.support_soft]
+            H += soft.T @ (lay.support_soft_w[:, None] * soft)
+        approach_gap = 0.0
+        if len(lay.approach):
+            wa = s.approach_weight / s.length_scale_m**2
+            for k in lay.approach:
+                soft = flat[4 * k + 2]
+                rate = _clamp(float(gap[k]) / dt, -s.approach_rate_m_s, s.approach_rate_m_s)
+                H += wa * np.outer(soft, soft)
+                g -= wa * rate * soft
+            approach_gap = float(np.max(gap[lay.approach]))
+        closing = np.zeros(3)
+        closing[np.array(fingers) - 1] = np.where(
+            rows[np.arange(n_c), 2, lay.proximal_of] >= 0.0, 1.0, -1.0
+        )
+        drive = flat[lay.drive_rows]
+        support = flat[lay.support_rows]
+    else:
+        a_contact = np.zeros((0, N_X))
+        b_contact = np.zeros(0)
+        approach_gap = 0.0
+        closing = np.zeros(3)
+        drive = support = np.zeros((0, N_X))
+
+    # Fixed joint rates.
+    idx = lay.fixed_index
+    kind = lay.fixed_kind
+    th = theta[idx]
+    rate = np.where(kind == 1, (lay.fixed_target - th) / dt, 0.0)
+    open_rate = np.clip((s.open_proximal_rad - th) / dt, -s.open_rate_rad_s, s.open_rate_rad_s)
+    rate = np.where(kind == 2, open_rate, rate)
+    b_fixed = np.minimum(np.maximum(rate, lb[idx]), ub[idx])
+    # Transition: pivots driven softly at a bounded rate.
+    if len(lay.drive_pivots):
+        jp_ = lay.drive_pivots
+        r = np.clip(
+            (lay.drive_targets - theta[jp_]) / dt, -s.transition_rate_rad_s, s.transition_rate_rad_s
+        )
+        r = np.minimum(np.maximum(r, lb[jp_]), ub[jp_])
+        diag[jp_] += s.pivot_drive_weight
+        g[jp_] -= s.pivot_drive_weight * r
+    pivot_error = (
+        float(np.max(np.abs(lay.error_targets - theta[lay.error_pivots])))
+        if len(lay.error_pivots)
+        else 0.0
+    )
+    A = np.concatenate((a_contact, lay.fixed_rows, lay.sync_rows))
+    b = np.concatenate((b_contact, b_fixed, np.zeros(len(lay.sync_rows))))
+    return QPProblem(
+        H=H,
+        g=g,
+        A=A,
+        b=b,
+        lb=lb,
+        ub=ub,
+        eq_labels=lay.labels,
+        roles=lay.roles,
+        contacts=contacts_out,
+        goal=target.configuration,
+        drive_J=drive[:, :N_Q],
+        drive_G_T=-drive[:, N_Q:],
+        support_J=support[:, :N_Q],
+        support_G_T=-support[:, N_Q:],
         pivot_error_rad=pivot_error,
         approach_gap_m=approach_gap,
         proximal_closing=closing,

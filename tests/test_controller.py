@@ -250,3 +250,23 @@ def test_command_presses_proximals_into_the_object(model, grasps):
         assert press == pytest.approx(ctl.settings.preload_rad * p.proximal_closing[k])
         # closing = the proximal direction that moves the roller along the normal, into the ball
         assert p.proximal_closing[k] * p.drive_J[4 * k + 2, j] > 0
+
+
+def test_fast_assembly_equals_the_plain_one(model, grasps):
+    """The vectorised build_problem equals the per-contact build_problem_plain, every pair."""
+    from rollerctl.controller import build_problem_plain
+
+    rng = np.random.default_rng(1)
+    for src in MODES:
+        for goal in MODES:
+            g = grasps[src]
+            theta = g.q + rng.normal(0, 0.01, 9)
+            pose = pin.SE3(np.eye(3), g.object_position_G + rng.normal(0, 1e-4, 3))
+            st = ControllerState(theta, pose, src)
+            tg = Target(rng.normal(0, 0.01, 6), goal, np.abs(rng.normal(1, 0.1, 6)))
+            a = build_problem(model, st, tg, DT)
+            b = build_problem_plain(model, st, tg, DT)
+            assert a.eq_labels == b.eq_labels
+            for f in ("H", "g", "A", "b", "lb", "ub", "drive_J", "drive_G_T", "support_J"):
+                np.testing.assert_allclose(getattr(a, f), getattr(b, f), atol=1e-12)
+            assert a.pivot_error_rad == pytest.approx(b.pivot_error_rad, abs=1e-12)
