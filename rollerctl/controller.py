@@ -26,6 +26,7 @@ updated and solved warm-started each tick. Contact roles per configuration are t
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from enum import Enum
@@ -152,7 +153,7 @@ class QPProblem:
     ub: np.ndarray  # (15,)
     eq_labels: list[str]  # one per row of A: "noslip/1/t1", "fix/pivot_2", "sync/pivots", ...
     roles: dict[int, Role]
-    contacts: dict[int, Contact]
+    contact_data: dict[int, Contact] | tuple  # Contacts, or arrays turned into them on access
     goal: str
     #: no-slip rows of the driving contacts (J_h, Gᵀ), for odometry and tests
     drive_J: np.ndarray = field(default_factory=lambda: np.zeros((0, N_Q)))
@@ -163,6 +164,17 @@ class QPProblem:
     pivot_error_rad: float = 0.0  # max |target − θ| over the pivots with a target
     approach_gap_m: float = 0.0  # max gap of the joining fingers
     proximal_closing: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sign per finger
+
+    @functools.cached_property
+    def contacts(self) -> dict[int, Contact]:
+        """The contacts used this tick, by finger (built on first access)."""
+        if isinstance(self.contact_data, dict):
+            return self.contact_data
+        fingers, point, obj, normal, gap, axial = self.contact_data
+        return {
+            i: Contact(i, point[k], obj[k], normal[k], float(gap[k]), float(axial[k]), True)
+            for k, i in enumerate(fingers)
+        }
 
 
 @dataclass
@@ -227,11 +239,9 @@ def _clamp(value: float, lo: float, hi: float) -> float:
 def _bounds(model: HandModel, theta: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Box on θ̇: position limits over the tick within the velocity limits (rollers: ±v)."""
     v = model.velocity_limit_rad_s
-    with np.errstate(invalid="ignore"):
-        lo = np.minimum(np.maximum((model.lower_rad - theta) / dt, -v), v)
-        hi = np.minimum(np.maximum((model.upper_rad - theta) / dt, -v), v)
-    lo[ROLLER_IDX] = -v[ROLLER_IDX]
-    hi[ROLLER_IDX] = v[ROLLER_IDX]
+    # Rollers: ±inf position limits clip to ±v (inf − θ stays inf, never NaN).
+    lo = np.minimum(np.maximum((model.lower_rad - theta) / dt, -v), v)
+    hi = np.minimum(np.maximum((model.upper_rad - theta) / dt, -v), v)
     return lo, hi
 
 
@@ -442,7 +452,7 @@ def build_problem_plain(
         ub=ub,
         eq_labels=labels,
         roles=roles,
-        contacts=contacts_out,
+        contact_data=contacts_out,
         goal=goal.name,
         drive_J=np.vstack(drive_j) if drive_j else np.zeros((0, N_Q)),
         drive_G_T=np.vstack(drive_g) if drive_g else np.zeros((0, N_NU)),
@@ -618,9 +628,9 @@ def _sphere_contacts(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Side contacts of a sphere with K rollers at once: points, normals, gaps, axial, on_side."""
     rel = centre - c
-    axial = np.einsum("ij,ij->i", axis, rel)
+    axial = (axis * rel).sum(axis=1)
     radial = rel - axial[:, None] * axis
-    rho = np.sqrt(np.einsum("ij,ij->i", radial, radial))
+    rho = np.sqrt((radial * radial).sum(axis=1))
     normal = radial / rho[:, None]
     point = c + axial[:, None] * axis + r * normal
     return point, normal, rho - r - radius_m, axial, np.abs(axial) <= half
@@ -680,7 +690,7 @@ def build_problem(
     lb[:N_Q], ub[:N_Q] = _bounds(model, theta, dt)
     lb[N_Q:], ub[N_Q:] = -NU_BOUND, NU_BOUND
 
-    contacts_out: dict[int, Contact] = {}
+    contacts_out: dict[int, Contact] | tuple = {}
     if n_c:
         places = [model.roller_placement(i) for i in fingers]
         c = np.array([pl.translation for pl in places])
@@ -690,11 +700,11 @@ def build_problem(
             point, normal, gap, axial, side = _sphere_contacts(
                 state.shape.radius_m, centre, c, axis, hp.roller_radius, 0.5 * hp.roller_length
             )
-            if np.min(np.abs(gap + state.shape.radius_m + hp.roller_radius)) < 1e-12:
+            if (gap + (state.shape.radius_m + hp.roller_radius)).min() < 1e-12:
                 raise ContactError("object centre on a roller axis")
         else:
             side = np.zeros(n_c, dtype=bool)
-        if not np.all(side):  # off the roller's end (or another shape): the exact method
+        if not side.all():  # off the roller's end (or another shape): the exact method
             cs = [
                 state.shape.contact_with_roller(
                     pose, places[k], hp.roller_radius, hp.roller_length, i
@@ -707,10 +717,7 @@ def build_problem(
             contacts_out = {x.finger: x for x in cs}
         else:
             obj = centre - state.shape.radius_m * normal
-            contacts_out = {
-                i: Contact(i, point[k], obj[k], normal[k], float(gap[k]), float(axial[k]), True)
-                for k, i in enumerate(fingers)
-            }
+            contacts_out = (fingers, point, obj, normal, gap, axial)
         # Contact frames [t1, t2, n] as rows (same convention as grasp.contact_frame).
         nx, ny, nz = normal[:, 0], normal[:, 1], normal[:, 2]
         use_z = np.abs(nz) < 0.9
@@ -718,7 +725,7 @@ def build_problem(
         t1[:, 0] = np.where(use_z, -ny, 0.0)
         t1[:, 1] = np.where(use_z, nx, -nz)
         t1[:, 2] = np.where(use_z, 0.0, ny)
-        t1 /= np.sqrt(np.einsum("ij,ij->i", t1, t1))[:, None]
+        t1 /= np.sqrt((t1 * t1).sum(axis=1))[:, None]
         rt = np.empty((n_c, 3, 3))
         rt[:, 0] = t1
         rt[:, 1, 0] = ny * t1[:, 2] - nz * t1[:, 1]  # n × t1 (np.cross is slow on small arrays)
@@ -729,7 +736,7 @@ def build_problem(
         rows = np.zeros((n_c, 4, N_X))
         # roller material point at the contact: tᵀ(J_v − [e]× J_ω)
         rows[:, :3, :N_Q] = rt @ (jv - _skew_batch(point - c) @ jw)
-        rows[:, 3, :N_Q] = np.einsum("kj,kjn->kn", normal, jw)
+        rows[:, 3, :N_Q] = (normal[:, :, None] * jw).sum(axis=1)
         # object point: tᵀ(v + ω × d) = tᵀ v − tᵀ[d]× ω; spin: nᵀ ω. Rows carry −Gᵀ.
         rows[:, :3, N_Q : N_Q + 3] = -rt
         rows[:, :3, N_Q + 3 :] = rt @ _skew_batch(point - centre)
@@ -737,7 +744,9 @@ def build_problem(
         flat = rows.reshape(-1, N_X)
         a_contact = flat[lay.contact_rows]
         b_contact = np.zeros(len(lay.contact_rows))
-        gap_rate = np.clip(s.gap_gain * gap / dt, -s.gap_rate_max_m_s, s.gap_rate_max_m_s)
+        gap_rate = np.minimum(
+            np.maximum(s.gap_gain / dt * gap, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
+        )
         has = lay.normal_slots >= 0
         b_contact[lay.normal_slots[has]] = gap_rate[has]
         if len(lay.support_soft):
@@ -770,7 +779,9 @@ def build_problem(
     kind = lay.fixed_kind
     th = theta[idx]
     rate = np.where(kind == 1, (lay.fixed_target - th) / dt, 0.0)
-    open_rate = np.clip((s.open_proximal_rad - th) / dt, -s.open_rate_rad_s, s.open_rate_rad_s)
+    open_rate = np.minimum(
+        np.maximum((s.open_proximal_rad - th) / dt, -s.open_rate_rad_s), s.open_rate_rad_s
+    )
     rate = np.where(kind == 2, open_rate, rate)
     b_fixed = np.minimum(np.maximum(rate, lb[idx]), ub[idx])
     # Transition: pivots driven softly at a bounded rate.
@@ -783,7 +794,7 @@ def build_problem(
         diag[jp_] += s.pivot_drive_weight
         g[jp_] -= s.pivot_drive_weight * r
     pivot_error = (
-        float(np.max(np.abs(lay.error_targets - theta[lay.error_pivots])))
+        float(abs(lay.error_targets - theta[lay.error_pivots]).max())
         if len(lay.error_pivots)
         else 0.0
     )
@@ -798,7 +809,7 @@ def build_problem(
         ub=ub,
         eq_labels=lay.labels,
         roles=lay.roles,
-        contacts=contacts_out,
+        contact_data=contacts_out,
         goal=target.configuration,
         drive_J=drive[:, :N_Q],
         drive_G_T=-drive[:, N_Q:],
@@ -835,16 +846,13 @@ def solve_reference(problem: QPProblem, solver: str = "proxqp") -> np.ndarray:
 
 
 def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[str]:
-    """Names of the joints whose rate sits on a bound of the box (position or velocity)."""
+    """Names of the free joints whose rate sits on a bound of the box (position or velocity)."""
     q = x[:N_Q]
-    lo = problem.lb[:N_Q]
-    hi = problem.ub[:N_Q]
+    on = ((q - problem.lb[:N_Q]) < tol) | ((problem.ub[:N_Q] - q) < tol)
+    if not on.any():
+        return []
     fixed = {label[4:] for label in problem.eq_labels if label.startswith("fix/")}
-    return [
-        name
-        for j, name in enumerate(JOINT_NAMES)
-        if (q[j] - lo[j] < tol or hi[j] - q[j] < tol) and name not in fixed
-    ]
+    return [JOINT_NAMES[j] for j in np.flatnonzero(on) if JOINT_NAMES[j] not in fixed]
 
 
 class Controller:
@@ -979,14 +987,14 @@ class Controller:
         """
         theta = np.asarray(joint_state.position_rad, dtype=float)
         theta_dot = np.asarray(joint_state.velocity_rad_s, dtype=float)
+        twist_d = np.asarray(target.twist, dtype=float)
         bad = (
             theta.shape != (N_Q,)
             or theta_dot.shape != (N_Q,)
-            or not np.all(np.isfinite(theta))
-            or not np.all(np.isfinite(theta_dot))
+            or twist_d.shape != (N_NU,)
+            # one sum propagates any NaN/inf (inf − inf is NaN): cheaper than three isfinite
+            or not math.isfinite(float(theta.sum() + theta_dot.sum() + twist_d.sum()))
             or not (dt > 0.0 and math.isfinite(dt))
-            or np.shape(target.twist) != (N_NU,)
-            or not np.all(np.isfinite(target.twist))
             or target.configuration not in CONTROL_ROLES
         )
         if bad:
@@ -1010,9 +1018,9 @@ class Controller:
         self._last_problem = problem
         self.last_problem = problem
         x, status, iters, solve_us = self._solve(problem)
-        if x is None or not np.all(np.isfinite(x)):
+        if x is None or not math.isfinite(float(x.sum())):
             return self._safe(theta, status, iters, solve_us, target)
-        x = np.clip(x, problem.lb, problem.ub)
+        x = np.minimum(np.maximum(x, problem.lb), problem.ub)
         residual = float(np.max(np.abs(problem.A @ x - problem.b))) if problem.A.size else 0.0
         # Transition bookkeeping.
         progress, reached = self._progress(problem)
@@ -1024,7 +1032,7 @@ class Controller:
         command = self._command(theta, q_dot, problem, dt)
         diag = Diagnostics(
             twist=nu.copy(),
-            remainder=np.asarray(target.twist, dtype=float) - nu,
+            remainder=twist_d - nu,
             active_limits=active_limits(x, problem),
             status=status,
             iterations=iters,
@@ -1054,11 +1062,9 @@ class Controller:
         self, theta: np.ndarray, q_dot: np.ndarray, problem: QPProblem, dt: float
     ) -> Command:
         position = theta + q_dot * dt
-        for k, i in enumerate(FINGERS):
-            if problem.roles.get(i) in (Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT):
-                j = PROXIMAL_IDX[k]
-                position[j] += self.settings.preload_rad * problem.proximal_closing[k]
-        position = self.model.clip_to_limits(position)
+        # Used fingers press into the object (proximal_closing is 0 for the others).
+        position[PROXIMAL_IDX] += self.settings.preload_rad * problem.proximal_closing
+        position = np.minimum(np.maximum(position, self.model.lower_rad), self.model.upper_rad)
         return Command(position, q_dot.copy(), self.effort_limits.copy())
 
     def _safe(

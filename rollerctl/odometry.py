@@ -37,8 +37,15 @@ def twist_from_joint_rates(
     contact), least squares within that null space; without secondary rows they are 0.
     """
     gram = G_T.T @ G_T
-    eigval, eigvec = np.linalg.eigh(gram)
     rhs = G_T.T @ (J_h @ theta_dot)
+    try:  # the common, full-rank case: Cholesky as the rank test, then one solve
+        chol = np.linalg.cholesky(gram)
+        pivots = chol.diagonal()
+        if pivots.min() ** 2 > rank_tol * float(gram.trace()):
+            return np.linalg.solve(gram, rhs)
+    except np.linalg.LinAlgError:
+        pass
+    eigval, eigvec = np.linalg.eigh(gram)
     keep = eigval > rank_tol * max(float(eigval[-1]), 1e-300)
     coords = (eigvec[:, keep].T @ rhs) / eigval[keep]
     nu = eigvec[:, keep] @ coords
