@@ -164,6 +164,7 @@ class QPProblem:
     pivot_error_rad: float = 0.0  # max |target − θ| over the pivots with a target
     approach_gap_m: float = 0.0  # max gap of the joining fingers
     proximal_closing: np.ndarray = field(default_factory=lambda: np.zeros(3))  # sign per finger
+    free: np.ndarray = field(default_factory=lambda: np.ones(N_Q, dtype=bool))  # no fix row
 
     @functools.cached_property
     def contacts(self) -> dict[int, Contact]:
@@ -461,6 +462,9 @@ def build_problem_plain(
         pivot_error_rad=pivot_error,
         approach_gap_m=approach_gap,
         proximal_closing=closing,
+        free=~np.isin(
+            np.arange(N_Q), [JOINT_NAMES.index(lab[4:]) for lab in labels if lab[:4] == "fix/"]
+        ),
     )
 
 
@@ -489,6 +493,7 @@ class _Layout:
     error_targets: np.ndarray
     proximal_of: np.ndarray  # per contact finger: its proximal joint index
     labels: list[str]
+    free: np.ndarray  # (9,) bool: joints without a fixed-rate row
 
 
 _LAYOUTS: dict[tuple[str, str, ControllerSettings], _Layout] = {}
@@ -606,6 +611,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         error_targets=np.array(e_tgt),
         proximal_of=ints([PROXIMAL_IDX[i - 1] for i in fingers]),
         labels=labels,
+        free=~np.isin(np.arange(N_Q), f_index),
     )
     _LAYOUTS[key] = layout
     return layout
@@ -818,6 +824,7 @@ def build_problem(
         pivot_error_rad=pivot_error,
         approach_gap_m=approach_gap,
         proximal_closing=closing,
+        free=lay.free,
     )
 
 
@@ -848,11 +855,8 @@ def solve_reference(problem: QPProblem, solver: str = "proxqp") -> np.ndarray:
 def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[str]:
     """Names of the free joints whose rate sits on a bound of the box (position or velocity)."""
     q = x[:N_Q]
-    on = ((q - problem.lb[:N_Q]) < tol) | ((problem.ub[:N_Q] - q) < tol)
-    if not on.any():
-        return []
-    fixed = {label[4:] for label in problem.eq_labels if label.startswith("fix/")}
-    return [JOINT_NAMES[j] for j in np.flatnonzero(on) if JOINT_NAMES[j] not in fixed]
+    on = (((q - problem.lb[:N_Q]) < tol) | ((problem.ub[:N_Q] - q) < tol)) & problem.free
+    return [JOINT_NAMES[j] for j in np.flatnonzero(on)] if on.any() else []
 
 
 class Controller:
