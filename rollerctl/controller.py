@@ -873,8 +873,26 @@ class Controller:
         object_pose_G: pin.SE3 | None = None,
         shape: ObjectShape | None = None,
         settings: ControllerSettings = DEFAULT_SETTINGS,
-        effort_limits: np.ndarray | None = None,
+        grip: dict[str, np.ndarray] | None = None,
+        object_mass_kg: float = NOMINAL_SPHERE.mass_kg,
+        friction: float = NOMINAL_SPHERE.friction,
+        grip_margin: float = 2.0,
     ) -> None:
+        """Allocate the QP workspace and start the estimate at the nominal grasp.
+
+        Args:
+            model: the hand model (loaded from the URDF when omitted).
+            configuration_name: the configuration the hand starts in.
+            object_pose_G: initial object pose (default: the nominal grasp's).
+            shape: the object shape (default: the nominal sphere).
+            settings: weights, gains, tolerances.
+            grip: effort limits (9) per configuration; default: the grip-force QP of
+                :mod:`rollerctl.grasp_force` for ``object_mass_kg``, ``friction`` and
+                ``grip_margin`` at each configuration's nominal grasp.
+            object_mass_kg: object mass for the grip table [kg].
+            friction: Coulomb friction coefficient for the grip table.
+            grip_margin: factor on gravity the grip must resist.
+        """
         from proxsuite import proxqp
 
         from rollerctl.configurations import nominal_grasp
@@ -892,11 +910,12 @@ class Controller:
         self.active = config.name
         self.goal = config.name
         self._span_rad = 0.0
-        self.effort_limits = (
-            np.array(self.model.effort_limit, dtype=float)
-            if effort_limits is None
-            else np.asarray(effort_limits, dtype=float)
-        )
+        if grip is None:
+            from rollerctl.grasp_force import grip_table
+
+            radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
+            grip = grip_table(self.model, radius, object_mass_kg, friction, grip_margin)
+        self.grip = {k: np.asarray(v, dtype=float) for k, v in grip.items()}
         self._proxqp = proxqp
         self._qp = proxqp.dense.QP(N_X, N_EQ_MAX, 0, True)
         st = self._qp.settings
@@ -1069,7 +1088,17 @@ class Controller:
         # Used fingers press into the object (proximal_closing is 0 for the others).
         position[PROXIMAL_IDX] += self.settings.preload_rad * problem.proximal_closing
         position = np.minimum(np.maximum(position, self.model.lower_rad), self.model.upper_rad)
-        return Command(position, q_dot.copy(), self.effort_limits.copy())
+        return Command(position, q_dot.copy(), self.effort_limits)
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """Effort limits of the command: the active configuration's grip.
+
+        During a transition: the larger of the source's and the goal's.
+        """
+        if self.active == self.goal:
+            return self.grip[self.active].copy()
+        return np.maximum(self.grip[self.active], self.grip[self.goal])
 
     def _safe(
         self, theta: np.ndarray, status: str, iters: int, solve_us: float, target: Target
