@@ -877,6 +877,7 @@ class Controller:
         object_mass_kg: float = NOMINAL_SPHERE.mass_kg,
         friction: float = NOMINAL_SPHERE.friction,
         grip_margin: float = 2.0,
+        effort_limits: np.ndarray | None = None,
     ) -> None:
         """Allocate the QP workspace and start the estimate at the nominal grasp.
 
@@ -892,6 +893,8 @@ class Controller:
             object_mass_kg: object mass for the grip table [kg].
             friction: Coulomb friction coefficient for the grip table.
             grip_margin: factor on gravity the grip must resist.
+            effort_limits: one fixed effort vector (9) for every configuration (overrides
+                ``grip``).
         """
         from proxsuite import proxqp
 
@@ -910,7 +913,10 @@ class Controller:
         self.active = config.name
         self.goal = config.name
         self._span_rad = 0.0
-        if grip is None:
+        if effort_limits is not None:
+            fixed = np.asarray(effort_limits, dtype=float)
+            grip = dict.fromkeys(MODES, fixed)
+        elif grip is None:
             from rollerctl.grasp_force import grip_table
 
             radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)

@@ -102,3 +102,13 @@ def test_controller_commands_the_grip_table(model):
     cmd, diag = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "PPx"), 0.001)
     if not diag.active:
         np.testing.assert_allclose(cmd.effort, np.maximum(table["VVx"], table["PPx"]))
+
+
+def test_fixed_effort_limits_override_the_table(model):
+    """``effort_limits=`` (one vector) is commanded in every configuration."""
+    fixed = np.array(model.effort_limit, dtype=float)
+    fixed[PROXIMAL_IDX] = 0.3
+    ctl = Controller(model, "VVV", effort_limits=fixed)
+    g = nominal_grasp("VVV", NOMINAL_SPHERE.radius, model)
+    cmd, _ = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "VVV"), 0.001)
+    np.testing.assert_allclose(cmd.effort, fixed)
