@@ -1,0 +1,227 @@
+"""deploy/: systemd units, Zenoh configs (loopback default, LAN access control), install script.
+
+The LAN access-control test runs the shipped ``hub-lan.json5`` access control and user/password
+authentication on TCP loopback: its TLS endpoint is replaced by ``tcp/127.0.0.1:<free
+port>`` (TLS is the transport's encryption; who may publish ``cmd/*`` is decided by the
+usernames, which the test exercises unchanged). Every session here has multicast scouting
+off (the shipped files say so, and the test checks it).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+
+ROOT = Path(__file__).resolve().parent.parent
+DEPLOY = ROOT / "deploy"
+ZENOH_CONFIGS = sorted((DEPLOY / "zenoh").glob("*.json5"))
+UNITS = sorted((DEPLOY / "systemd").glob("*.service"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _get(config: zenoh.Config, key: str):
+    return json.loads(config.get_json(key))
+
+
+@pytest.mark.parametrize("path", ZENOH_CONFIGS, ids=lambda p: p.name)
+def test_every_shipped_zenoh_config_loads_without_multicast(path):
+    """Each deploy/zenoh/*.json5 loads with zenoh.Config.from_file; multicast scouting off."""
+    config = zenoh.Config.from_file(str(path))
+    assert _get(config, "scouting/multicast/enabled") is False
+
+
+@pytest.mark.parametrize("name", ["hub.json5", "peer.json5"])
+def test_default_configs_are_loopback_only(name):
+    """The default robot configs listen and connect on 127.0.0.1 only."""
+    config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / name))
+    endpoints = _get(config, "listen/endpoints") + _get(config, "connect/endpoints")
+    assert endpoints and all(e.startswith("tcp/127.0.0.1:") for e in endpoints)
+
+
+def test_lan_config_enables_tls_and_default_deny_access_control():
+    """hub-lan.json5: a TLS endpoint with mutual TLS, usrpwd, ACL with default deny."""
+    config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / "hub-lan.json5"))
+    assert any(e.startswith("tls/") for e in _get(config, "listen/endpoints"))
+    assert _get(config, "transport/link/tls/enable_mtls") is True
+    assert _get(config, "access_control/enabled") is True
+    assert _get(config, "access_control/default_permission") == "deny"
+
+
+class _Collector:
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.payloads: list[bytes] = []
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        with self.lock:
+            self.payloads.append(sample.payload.to_bytes())
+
+    def count(self, payload: bytes) -> int:
+        with self.lock:
+            return self.payloads.count(payload)
+
+
+def _lan_session(file: str, port: int, user: str, password: str, **extra: str) -> zenoh.Session:
+    config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / file))
+    config.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    config.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+    config.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+    for key, value in extra.items():
+        config.insert_json5(key, value)
+    assert _get(config, "scouting/multicast/enabled") is False
+    return zenoh.open(config)
+
+
+def test_lan_access_control_refuses_unauthorised_commands(tmp_path):
+    """Only operators' cmd/* pass the hub; an authenticated guest reads state, its cmd dropped."""
+    credentials = tmp_path / "zenoh-credentials.txt"
+    credentials.write_text(
+        "rollerctl-controller:pw-controller\nrollerctl-operator:pw-operator\n"
+        "rollerctl-guest:pw-guest\n"
+    )
+    port = _free_port()
+    hub_config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / "hub-lan.json5"))
+    hub_config.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    hub_config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials)))
+    sessions: list[zenoh.Session] = []
+    try:
+        hub = zenoh.open(hub_config)  # the bridge's session on the robot
+        sessions.append(hub)
+        joints_at_bridge = _Collector()
+        hub.declare_subscriber("rollerctl/hand0/cmd/joints", joints_at_bridge)
+        controller = _lan_session("local-lan.json5", port, "rollerctl-controller", "pw-controller")
+        sessions.append(controller)
+        twists_at_controller = _Collector()
+        controller.declare_subscriber("rollerctl/hand0/cmd/twist", twists_at_controller)
+        operator = _lan_session("operator-lan.json5", port, "rollerctl-operator", "pw-operator")
+        guest = _lan_session("operator-lan.json5", port, "rollerctl-guest", "pw-guest")
+        sessions += [operator, guest]
+        with pytest.raises(zenoh.ZError):  # a wrong password does not even connect
+            sessions.append(_lan_session("operator-lan.json5", port, "rollerctl-operator", "x"))
+        state_at_guest = _Collector()
+        guest.declare_subscriber("rollerctl/hand0/state/joints", state_at_guest)
+
+        def round_trip() -> bool:
+            controller.put("rollerctl/hand0/cmd/joints", b"controller")
+            operator.put("rollerctl/hand0/cmd/twist", b"operator")
+            hub.put("rollerctl/hand0/state/joints", b"state")
+            return (
+                joints_at_bridge.count(b"controller") > 0
+                and twists_at_controller.count(b"operator") > 0
+                and state_at_guest.count(b"state") > 0
+            )
+
+        deadline = time.monotonic() + 10.0
+        while not round_trip():
+            assert time.monotonic() < deadline, "authorised traffic never flowed"
+            time.sleep(0.05)
+        for _ in range(20):
+            guest.put("rollerctl/hand0/cmd/joints", b"guest")
+            guest.put("rollerctl/hand0/cmd/twist", b"guest")
+            round_trip()
+            time.sleep(0.01)
+        time.sleep(0.3)
+        assert joints_at_bridge.count(b"controller") >= 20
+        assert twists_at_controller.count(b"operator") >= 20
+        assert joints_at_bridge.count(b"guest") == 0
+        assert twists_at_controller.count(b"guest") == 0
+    finally:
+        for session in reversed(sessions):
+            session.close()
+
+
+def test_systemd_units_pass_systemd_analyze_verify(tmp_path):
+    """`systemd-analyze verify` accepts every unit with no warning about it."""
+    analyze = shutil.which("systemd-analyze")
+    if analyze is None:
+        pytest.skip("systemd-analyze is not installed on this machine")
+    true = shutil.which("true")
+    assert true is not None
+    for unit in UNITS:  # the venv does not exist here: point ExecStart at an executable
+        text = unit.read_text().replace("/opt/rollerctl/venv/bin/rollerctl", true)
+        (tmp_path / unit.name).write_text(text)
+    result = subprocess.run(
+        [analyze, "verify", *(str(tmp_path / u.name) for u in UNITS)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    output = result.stdout + result.stderr
+    assert result.returncode == 0, output
+    assert not [line for line in output.splitlines() if "rollerctl-" in line], output
+
+
+@pytest.mark.parametrize("unit", UNITS, ids=lambda p: p.name)
+def test_units_have_the_required_service_settings(unit):
+    """Type=notify, a watchdog, restart on failure, a dedicated user and the sandbox."""
+    lines = {line.strip() for line in unit.read_text().splitlines()}
+    for required in (
+        "Type=notify",
+        "Restart=on-failure",
+        "User=rollerctl",
+        "NoNewPrivileges=yes",
+        "ProtectSystem=strict",
+    ):
+        assert required in lines, f"{unit.name}: {required}"
+    assert any(line.startswith("WatchdogSec=") for line in lines)
+    assert any(line.startswith("#CPUSchedulingPolicy=fifo") for line in lines)
+
+
+def test_bridge_unit_can_reach_the_serial_ports():
+    """The bridge runs in dialout and may open ttyUSB/ttyACM devices."""
+    text = (DEPLOY / "systemd" / "rollerctl-bridge.service").read_text()
+    assert "SupplementaryGroups=dialout" in text
+    assert "DeviceAllow=char-ttyUSB rw" in text and "DeviceAllow=char-ttyACM rw" in text
+
+
+def test_install_script_stages_files_and_keeps_edited_configs(tmp_path):
+    """install.sh --root installs units, rule and configs; a second run keeps edited configs."""
+    stage = tmp_path / "stage"
+    run = lambda: subprocess.run(  # noqa: E731
+        ["bash", str(DEPLOY / "install.sh"), "--root", str(stage)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    first = run()
+    assert first.returncode == 0, first.stderr
+    for path in (
+        "etc/systemd/system/rollerctl-bridge.service",
+        "etc/systemd/system/rollerctl-controller.service",
+        "etc/systemd/system/rollerctl-sim.service",
+        "etc/udev/rules.d/99-rollerctl.rules",
+        "etc/rollerctl/bridge.toml",
+        "etc/rollerctl/zenoh/hub.json5",
+        "etc/rollerctl/zenoh/peer.json5",
+        "opt/rollerctl/src/pyproject.toml",
+    ):
+        assert (stage / path).exists(), path
+    edited = stage / "etc/rollerctl/bridge.toml"
+    edited.write_text(edited.read_text() + "\n# site calibration\n")
+    second = run()
+    assert second.returncode == 0, second.stderr
+    assert edited.read_text().endswith("# site calibration\n")
+    assert (stage / "etc/rollerctl/bridge.toml.new").exists()
+
+
+def test_udev_rule_names_the_ports_of_the_example_config():
+    """The udev symlinks are the ports in bridge.toml, and the FTDI latency timer is set."""
+    rule = (DEPLOY / "99-rollerctl.rules").read_text()
+    config = (DEPLOY / "bridge.toml").read_text()
+    for name in ("rollerctl-dxl", "rollerctl-mcu"):
+        assert f'SYMLINK+="{name}"' in rule
+        assert f'"/dev/{name}"' in config
+    assert 'ATTR{latency_timer}="1"' in rule
