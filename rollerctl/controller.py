@@ -7,9 +7,10 @@ in G — (½ of) the objective
 
 subject to the hard equalities
 
-- no slip of the DRIVING contacts (soft finger: two tangential, one normal, one spin row),
-  ``J_h θ̇ − Gᵀ ν = b`` with ``b = 0`` on the tangential/spin rows and a bounded gap
-  correction ``k·gap/dt`` on the normal row (Baumgarte: integration drift cannot accumulate);
+- no slip of the DRIVING contacts (the relative velocity of the contact points, three rows
+  in G, plus the spin about the normal for a soft finger), ``J_h θ̇ − Gᵀ ν = b`` with
+  ``b = (k·gap/dt) n`` bounded — a normal gap correction (Baumgarte: integration drift
+  cannot accumulate) — and 0 on the spin row;
 - the normal row of a SUPPORT contact (contact kept, slip only penalised);
 - fixed joint rates: held pivots ``(target − θ)/dt``, unused fingers (proximal opening,
   roller stopped), joints a configuration does not move (P fingers' proximal and roller);
@@ -42,6 +43,7 @@ from rollerctl.configurations import (
 )
 from rollerctl.contact import Contact, ObjectShape, Sphere
 from rollerctl.exceptions import ContactError, SolverError
+from rollerctl.grasp import object_point_map, roller_point_jacobian
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel
 from rollerctl.params import FINGERS, JOINT_NAMES, NOMINAL_SPHERE
 
@@ -50,6 +52,9 @@ N_NU = 6  # object twist ν = (v, ω) of the centre, in G
 N_X = N_Q + N_NU
 #: Upper bound of the equality rows: 9 fixed joints + 3 soft contacts × 4 + 1 sync row.
 N_EQ_MAX = N_Q + 3 * 4 + 1
+ROWS_PER_CONTACT = 5  # x, y, z (linear slip in G), spin, normal
+_EYE_ROWS = np.arange(3)
+_EYE_COLS = np.arange(N_Q, N_Q + 3)
 NU_BOUND = 10.0  # [m/s], [rad/s]: box on ν (far beyond anything the hand can do)
 
 
@@ -246,47 +251,6 @@ def _bounds(model: HandModel, theta: np.ndarray, dt: float) -> tuple[np.ndarray,
     return lo, hi
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    x, y, z = v
-    return np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0)))
-
-
-def _frame_T(n: np.ndarray) -> np.ndarray:
-    """Rows t1, t2, n of :func:`rollerctl.grasp.contact_frame` (same convention), fast."""
-    nx, ny, nz = (float(a) for a in n)
-    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-    nx, ny, nz = nx / norm, ny / norm, nz / norm
-    if abs(nz) < 0.9:  # helper Z: t1 = Z × n
-        t1 = (-ny, nx, 0.0)
-    else:  # helper X: t1 = X × n
-        t1 = (0.0, -nz, ny)
-    k = 1.0 / math.sqrt(t1[0] ** 2 + t1[1] ** 2 + t1[2] ** 2)
-    a, b, c = t1[0] * k, t1[1] * k, t1[2] * k
-    # t2 = n × t1
-    return np.array(((a, b, c), (ny * c - nz * b, nz * a - nx * c, nx * b - ny * a), (nx, ny, nz)))
-
-
-def _contact_rows(
-    model: HandModel, finger: int, c: Contact, centre_G: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Soft-finger rows [t1, t2, n, spin] of J_h (4×9) and Gᵀ (4×6) for one contact."""
-    jac = model.roller_jacobian(finger)
-    jv, jw = jac[:3], jac[3:]
-    rt = _frame_T(c.normal_G)
-    e = c.point_G - model.roller_placement(finger).translation
-    d = c.point_G - centre_G
-    j_rows = np.empty((4, N_Q))
-    # tᵀ(J_v − [e]× J_ω): the roller's material point at the contact
-    j_rows[:3] = rt @ (jv - _skew(e) @ jw)
-    j_rows[3] = rt[2] @ jw
-    g_rows = np.zeros((4, N_NU))
-    g_rows[:3, :3] = rt
-    # tᵀ(v + ω × d) = tᵀv − tᵀ[d]× ω
-    g_rows[:3, 3:] = -rt @ _skew(d)
-    g_rows[3, 3:] = rt[2]
-    return j_rows, g_rows
-
-
 def build_problem_plain(
     model: HandModel,
     state: ControllerState,
@@ -362,38 +326,41 @@ def build_problem_plain(
             state.object_pose_G, model.roller_placement(i), p.roller_radius, p.roller_length, i
         )
         contacts_out[i] = c
-        j_rows, g_rows = _contact_rows(model, i, c, centre)
-        closing[k] = 1.0 if j_rows[2, PROXIMAL_IDX[k]] >= 0.0 else -1.0
-        row = np.hstack((j_rows, -g_rows))  # (4, 15): J_h θ̇ − Gᵀ ν
+        n = c.normal_G
+        jf = roller_point_jacobian(model, i, c.point_G)  # roller point: [v_p; ω_roller]
+        gf = object_point_map(c.point_G, centre)  # object point: [v_p; ω_object] from ν
+        lin = np.hstack((jf[:3], -gf[:3]))  # (3, 15), in G: J_p θ̇ − (v + ω × d)
+        spin = np.concatenate((n @ jf[3:], -(n @ gf[3:])))
+        nrow = n @ lin
+        closing[k] = 1.0 if nrow[PROXIMAL_IDX[k]] >= 0.0 else -1.0
         gap_rate = _clamp(s.gap_gain * c.gap_m / dt, -s.gap_rate_max_m_s, s.gap_rate_max_m_s)
-        if role is Role.DRIVE:
-            rows_a.append(row)
-            rows_b += [0.0, 0.0, gap_rate, 0.0]
-            labels += [f"noslip/{i}/t1", f"noslip/{i}/t2", f"noslip/{i}/n", f"noslip/{i}/spin"]
-            drive_j.append(j_rows)
-            drive_g.append(g_rows)
-        elif role is Role.DRIVE_POINT:
-            rows_a.append(row[:3])
-            rows_b += [0.0, 0.0, gap_rate]
-            labels += [f"noslip/{i}/t1", f"noslip/{i}/t2", f"noslip/{i}/n"]
-            drive_j.append(j_rows[:3])
-            drive_g.append(g_rows[:3])
+        if role in (Role.DRIVE, Role.DRIVE_POINT):
+            rows_a.append(lin)
+            rows_b += list(gap_rate * n)
+            labels += [f"noslip/{i}/x", f"noslip/{i}/y", f"noslip/{i}/z"]
+            drive_j.append(jf[:3])
+            drive_g.append(gf[:3])
+            if role is Role.DRIVE:
+                rows_a.append(spin[None, :])
+                rows_b.append(0.0)
+                labels.append(f"noslip/{i}/spin")
+                drive_j.append((n @ jf[3:])[None, :])
+                drive_g.append((n @ gf[3:])[None, :])
         elif role is Role.SUPPORT:
-            rows_a.append(row[2:3])
+            rows_a.append(nrow[None, :])
             rows_b.append(gap_rate)
             labels.append(f"noslip/{i}/n")
-            w = np.array([s.slip_weight * w_lin, s.slip_weight * w_lin, s.spin_weight])
-            soft = row[[0, 1, 3]]
-            H += soft.T @ (w[:, None] * soft)
-            support_j.append(j_rows[:3])
-            support_g.append(g_rows[:3])
+            # tangential slip ‖(I − nnᵀ) lin x‖² = ‖lin x‖² − (nrow x)², and the spin
+            w_t = s.slip_weight * w_lin
+            H += w_t * (lin.T @ lin - np.outer(nrow, nrow)) + s.spin_weight * np.outer(spin, spin)
+            support_j.append(jf[:3])
+            support_g.append(gf[:3])
         else:  # APPROACH: close the gap at a bounded speed, softly
             approach_gap = max(approach_gap, c.gap_m)
             rate = _clamp(c.gap_m / dt, -s.approach_rate_m_s, s.approach_rate_m_s)
-            soft = row[2]
             wa = s.approach_weight * w_lin
-            H += wa * np.outer(soft, soft)
-            g -= wa * rate * soft
+            H += wa * np.outer(nrow, nrow)
+            g -= wa * rate * nrow
 
     # Fixed joint rates and pivots.
     pivots = pivot_targets(goal)
@@ -475,8 +442,7 @@ class _Layout:
     roles: dict[int, Role]
     in_transition: bool
     contact_fingers: tuple[int, ...]  # fingers whose contact is computed
-    contact_rows: np.ndarray  # indices into the stacked (K·4) contact rows → hard rows
-    normal_slots: np.ndarray  # per contact finger: its normal row's position in A, or -1
+    contact_rows: np.ndarray  # indices into the stacked (K·5) contact rows → hard rows
     drive_rows: np.ndarray  # indices into the stacked contact rows: odometry primary rows
     support_rows: np.ndarray  # support fingers' linear rows (odometry secondary rows)
     support_soft: np.ndarray  # support fingers' tangential + spin rows (soft)
@@ -496,15 +462,19 @@ class _Layout:
     free: np.ndarray  # (9,) bool: joints without a fixed-rate row
 
 
-_LAYOUTS: dict[tuple[str, str, ControllerSettings], _Layout] = {}
+_LAYOUTS: dict[tuple[str, str, int], tuple[ControllerSettings, _Layout]] = {}
 
 
 def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
-    """Cached :class:`_Layout` (pure function of its arguments)."""
-    key = (source, goal_name, s)
+    """Cached :class:`_Layout` (pure function of its arguments).
+
+    Keyed by the settings' identity (hashing the frozen dataclass costs microseconds per
+    tick); the entry keeps the settings alive so that the identity cannot be reused.
+    """
+    key = (source, goal_name, id(s))
     cached = _LAYOUTS.get(key)
-    if cached is not None:
-        return cached
+    if cached is not None and cached[0] is s:
+        return cached[1]
     goal = configuration(goal_name)
     roles = transition_roles(source, goal.name)
     in_transition = goal.name != source
@@ -512,31 +482,31 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
     fingers = tuple(i for i in FINGERS if roles[i] is not Role.OPEN)
     contact_rows: list[int] = []
     labels: list[str] = []
-    normal_slots: list[int] = []
     drive_rows: list[int] = []
     support_rows: list[int] = []
     support_soft: list[int] = []
     support_w: list[float] = []
     approach: list[int] = []
+    names = ("x", "y", "z", "spin", "n")
     for k, i in enumerate(fingers):
-        base = 4 * k
+        base = ROWS_PER_CONTACT * k
         role = roles[i]
         if role is Role.DRIVE:
-            picks = (0, 1, 2, 3)
-            drive_rows += [base + r for r in picks]
+            picks: tuple[int, ...] = (0, 1, 2, 3)
         elif role is Role.DRIVE_POINT:
             picks = (0, 1, 2)
-            drive_rows += [base + r for r in picks]
         elif role is Role.SUPPORT:
-            picks = (2,)
+            picks = (4,)
             support_rows += [base, base + 1, base + 2]
-            support_soft += [base, base + 1, base + 3]
-            support_w += [s.slip_weight * w_lin, s.slip_weight * w_lin, s.spin_weight]
+            # ‖lin‖² − (n-row)² = tangential slip; plus the spin
+            w_t = s.slip_weight * w_lin
+            support_soft += [base, base + 1, base + 2, base + 4, base + 3]
+            support_w += [w_t, w_t, w_t, -w_t, s.spin_weight]
         else:
             picks = ()
             approach.append(k)
-        normal_slots.append(len(contact_rows) + picks.index(2) if 2 in picks else -1)
-        names = ("t1", "t2", "n", "spin")
+        if role in (Role.DRIVE, Role.DRIVE_POINT):
+            drive_rows += [base + r for r in picks]
         contact_rows += [base + r for r in picks]
         labels += [f"noslip/{i}/{names[r]}" for r in picks]
     pivots = pivot_targets(goal)
@@ -594,7 +564,6 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         in_transition=in_transition,
         contact_fingers=fingers,
         contact_rows=ints(contact_rows),
-        normal_slots=ints(normal_slots),
         drive_rows=ints(drive_rows),
         support_rows=ints(support_rows),
         support_soft=ints(support_soft),
@@ -613,7 +582,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         labels=labels,
         free=~np.isin(np.arange(N_Q), f_index),
     )
-    _LAYOUTS[key] = layout
+    _LAYOUTS[key] = (s, layout)
     return layout
 
 
@@ -724,37 +693,26 @@ def build_problem(
         else:
             obj = centre - state.shape.radius_m * normal
             contacts_out = (fingers, point, obj, normal, gap, axial)
-        # Contact frames [t1, t2, n] as rows (same convention as grasp.contact_frame).
-        nx, ny, nz = normal[:, 0], normal[:, 1], normal[:, 2]
-        use_z = np.abs(nz) < 0.9
-        t1 = np.zeros((n_c, 3))
-        t1[:, 0] = np.where(use_z, -ny, 0.0)
-        t1[:, 1] = np.where(use_z, nx, -nz)
-        t1[:, 2] = np.where(use_z, 0.0, ny)
-        t1 /= np.sqrt((t1 * t1).sum(axis=1))[:, None]
-        rt = np.empty((n_c, 3, 3))
-        rt[:, 0] = t1
-        rt[:, 1, 0] = ny * t1[:, 2] - nz * t1[:, 1]  # n × t1 (np.cross is slow on small arrays)
-        rt[:, 1, 1] = nz * t1[:, 0] - nx * t1[:, 2]
-        rt[:, 1, 2] = nx * t1[:, 1] - ny * t1[:, 0]
-        rt[:, 2] = normal
+        # Per contact, five rows over x = (θ̇, ν), in G: the linear slip x, y, z
+        # (J_p θ̇ − v − ω × d), the spin about the normal and the normal slip.
         jv, jw = jac[:, :3], jac[:, 3:]
-        rows = np.zeros((n_c, 4, N_X))
-        # roller material point at the contact: tᵀ(J_v − [e]× J_ω)
-        rows[:, :3, :N_Q] = rt @ (jv - _skew_batch(point - c) @ jw)
+        rows = np.zeros((n_c, ROWS_PER_CONTACT, N_X))
+        # roller material point at the contact: J_v − [e]× J_ω, e = p − C
+        rows[:, :3, :N_Q] = jv - _skew_batch(point - c) @ jw
+        rows[:, _EYE_ROWS, _EYE_COLS] = -1.0  # − v
+        rows[:, :3, N_Q + 3 :] = _skew_batch(point - centre)  # − ω × d = [d]× ω
         rows[:, 3, :N_Q] = (normal[:, :, None] * jw).sum(axis=1)
-        # object point: tᵀ(v + ω × d) = tᵀ v − tᵀ[d]× ω; spin: nᵀ ω. Rows carry −Gᵀ.
-        rows[:, :3, N_Q : N_Q + 3] = -rt
-        rows[:, :3, N_Q + 3 :] = rt @ _skew_batch(point - centre)
         rows[:, 3, N_Q + 3 :] = -normal
+        rows[:, 4] = (normal[:, :, None] * rows[:, :3]).sum(axis=1)
         flat = rows.reshape(-1, N_X)
         a_contact = flat[lay.contact_rows]
-        b_contact = np.zeros(len(lay.contact_rows))
         gap_rate = np.minimum(
             np.maximum(s.gap_gain / dt * gap, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
         )
-        has = lay.normal_slots >= 0
-        b_contact[lay.normal_slots[has]] = gap_rate[has]
+        b_all = np.zeros((n_c, ROWS_PER_CONTACT))
+        b_all[:, :3] = gap_rate[:, None] * normal
+        b_all[:, 4] = gap_rate
+        b_contact = b_all.reshape(-1)[lay.contact_rows]
         if len(lay.support_soft):
             soft = flat[lay.support_soft]
             H += soft.T @ (lay.support_soft_w[:, None] * soft)
@@ -762,14 +720,14 @@ def build_problem(
         if len(lay.approach):
             wa = s.approach_weight / s.length_scale_m**2
             for k in lay.approach:
-                soft = flat[4 * k + 2]
+                soft = rows[k, 4]
                 rate = _clamp(float(gap[k]) / dt, -s.approach_rate_m_s, s.approach_rate_m_s)
                 H += wa * np.outer(soft, soft)
                 g -= wa * rate * soft
             approach_gap = float(np.max(gap[lay.approach]))
         closing = np.zeros(3)
         closing[np.array(fingers) - 1] = np.where(
-            rows[np.arange(n_c), 2, lay.proximal_of] >= 0.0, 1.0, -1.0
+            rows[np.arange(n_c), 4, lay.proximal_of] >= 0.0, 1.0, -1.0
         )
         drive = flat[lay.drive_rows]
         support = flat[lay.support_rows]

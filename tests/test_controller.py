@@ -57,8 +57,8 @@ def test_problem_rows_follow_the_role_table(model, grasps):
     assert p.H.shape == (15, 15) and p.A.shape == (len(p.eq_labels), 15)
     assert p.roles == {1: Role.DRIVE, 2: Role.DRIVE, 3: Role.SUPPORT}
     for i in (1, 2):
-        assert {f"noslip/{i}/{r}" for r in ("t1", "t2", "n", "spin")} <= set(p.eq_labels)
-    assert "noslip/3/n" in p.eq_labels and "noslip/3/t1" not in p.eq_labels
+        assert {f"noslip/{i}/{r}" for r in ("x", "y", "z", "spin")} <= set(p.eq_labels)
+    assert "noslip/3/n" in p.eq_labels and "noslip/3/x" not in p.eq_labels
     assert {"fix/pivot_1", "fix/pivot_2", "fix/pivot_3"} <= set(p.eq_labels)
     np.testing.assert_allclose(p.H, p.H.T, atol=1e-12)
     assert np.all(np.linalg.eigvalsh(p.H) > 0)
@@ -249,7 +249,8 @@ def test_command_presses_proximals_into_the_object(model, grasps):
         press = cmd.position_rad[j] - (grasps["VVx"].q[j] + cmd.velocity_rad_s[j] * DT)
         assert press == pytest.approx(ctl.settings.preload_rad * p.proximal_closing[k])
         # closing = the proximal direction that moves the roller along the normal, into the ball
-        assert p.proximal_closing[k] * p.drive_J[4 * k + 2, j] > 0
+        normal = p.contacts[k + 1].normal_G
+        assert p.proximal_closing[k] * (normal @ p.drive_J[4 * k : 4 * k + 3, j]) > 0
 
 
 def test_fast_assembly_equals_the_plain_one(model, grasps):
