@@ -1,12 +1,12 @@
 """``rollerctl bench [--json]``: the controller tick against qpsolvers and pink, one process.
 
 Representative states: for every configuration, the controller drives a kinematic plant
-(:class:`rollerctl.odometry.KinematicPlant`) through one of its Table II motions; each tick
-is timed (only the controller's work: odometry, kinematics, contacts, QP assembly, the
-warm-started proxsuite solve, the command). The same states are then replayed through
-``build_problem`` + ``qpsolvers.solve_qp`` (the naive path: a new solver each tick), and
-pink's ``solve_ik`` with three frame tasks (the roller frames) on the same URDF and the
-proxqp solver is timed as the peer reference. ``solver_us`` is proxsuite's own solve time.
+(:class:`rollerctl.odometry.KinematicPlant`) through one of its Table II motions. In each
+tick, on the same state, three paths are timed one after the other: the controller's tick
+(odometry, kinematics, contacts, QP assembly, the warm-started proxsuite solve, the
+command), the naive path ``build_problem`` + ``qpsolvers.solve_qp`` (a new solver each
+tick), and pink's ``solve_ik`` with three frame tasks (the roller frames) on the same URDF
+with the proxqp solver, the peer reference. ``solver_us`` is proxsuite's own solve time.
 """
 
 from __future__ import annotations
@@ -57,11 +57,41 @@ def _percentiles(samples_us: list[float]) -> dict[str, float]:
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99))}
 
 
-def run_controller(model: HandModel, ticks_per_mode: int):
-    """Closed loop per configuration; returns tick times, solver times and the states seen."""
-    tick_us: list[float] = []
-    solver_us: list[float] = []
-    states: list[tuple[ControllerState, Target]] = []
+def _pink_setup(model: HandModel):
+    try:
+        import pink
+        from pink.tasks import FrameTask
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise MissingOptionalDependency(
+            "pink_us needs pin-pink: pip install pin-pink (benchmark-only extra)"
+        ) from exc
+    pmodel = model.model
+    tasks = [FrameTask(f"link_C{i}", position_cost=1.0, orientation_cost=0.1) for i in FINGERS]
+    config = pink.Configuration(pmodel, pmodel.createData(), pin.neutral(pmodel))
+    return pink, config, tasks
+
+
+def _pink_tick(pink, config, tasks, q: np.ndarray) -> None:
+    """What a pink-based controller does per tick: kinematics, targets, solve_ik, integrate."""
+    config.update(q)
+    for task in tasks:
+        target = config.get_transform_frame_to_world(task.frame).copy()
+        target.translation[2] += 0.001
+        task.set_target(target)
+    velocity = pink.solve_ik(config, tasks, DT, solver="proxqp")
+    config.integrate_inplace(velocity, DT)
+
+
+def run(model: HandModel, ticks_per_mode: int, with_pink: bool = True) -> dict[str, list[float]]:
+    """Closed loop per configuration; each tick timed on the three paths, interleaved.
+
+    The paths run on the same state in the same tick, so that they see the same cache
+    conditions: the controller's tick (odometry, kinematics, contacts, assembly,
+    warm-started solve, command), the same state through ``build_problem`` +
+    ``qpsolvers.solve_qp``, and pink's ``solve_ik`` on the same joint angles.
+    """
+    out: dict[str, list[float]] = {"tick": [], "solver": [], "qpsolvers": [], "pink": []}
+    pink_parts = _pink_setup(model) if with_pink else None
     for mode in MODES:
         g = nominal_grasp(mode, NOMINAL_SPHERE.radius, model)
         ctl = Controller(model, mode)
@@ -73,55 +103,23 @@ def run_controller(model: HandModel, ticks_per_mode: int):
         q_dot = np.zeros(9)
         for k in range(ticks_per_mode + 20):
             js = JointState(plant.theta_rad.copy(), q_dot)
+            state = ControllerState(js.position_rad, pin.SE3(ctl.object_pose_G), mode)
             t0 = time.perf_counter()
             cmd, diag = ctl.step(js, target, DT)
             t1 = time.perf_counter()
+            solve_reference(build_problem(model, state, target, DT))
+            t2 = time.perf_counter()
+            if pink_parts is not None:
+                _pink_tick(*pink_parts, model.to_pinocchio(js.position_rad))
+            t3 = time.perf_counter()
             if k >= 20:  # skip the first ticks (allocation, first init)
-                tick_us.append((t1 - t0) * 1e6)
-                solver_us.append(diag.solve_time_us)
-                states.append(
-                    (ControllerState(js.position_rad, pin.SE3(ctl.object_pose_G), mode), target)
-                )
+                out["tick"].append((t1 - t0) * 1e6)
+                out["solver"].append(diag.solve_time_us)
+                out["qpsolvers"].append((t2 - t1) * 1e6)
+                if pink_parts is not None:
+                    out["pink"].append((t3 - t2) * 1e6)
             q_dot = cmd.velocity_rad_s
             plant.step(q_dot, DT, types)
-    return tick_us, solver_us, states
-
-
-def run_qpsolvers(model: HandModel, states) -> list[float]:
-    """The same states through build_problem + qpsolvers.solve_qp (a new solver per tick)."""
-    out = []
-    for state, target in states:
-        t0 = time.perf_counter()
-        solve_reference(build_problem(model, state, target, DT))
-        out.append((time.perf_counter() - t0) * 1e6)
-    return out
-
-
-def run_pink(model: HandModel, states) -> list[float]:
-    """pink.solve_ik with three frame tasks (the rollers) and proxqp, same URDF, same states."""
-    try:
-        import pink
-        from pink.tasks import FrameTask
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise MissingOptionalDependency(
-            "pink_us needs pin-pink: pip install pin-pink (benchmark-only extra)"
-        ) from exc
-    pmodel = model.model
-    data = pmodel.createData()
-    tasks = [FrameTask(f"link_C{i}", position_cost=1.0, orientation_cost=0.1) for i in FINGERS]
-    out = []
-    config = pink.Configuration(pmodel, data, model.to_pinocchio(states[0][0].theta_rad))
-    for state, _ in states:
-        q = model.to_pinocchio(state.theta_rad)
-        t0 = time.perf_counter()
-        config.update(q)
-        for task in tasks:
-            target = config.get_transform_frame_to_world(task.frame).copy()
-            target.translation[2] += 0.001
-            task.set_target(target)
-        velocity = pink.solve_ik(config, tasks, DT, solver="proxqp")
-        config.integrate_inplace(velocity, DT)
-        out.append((time.perf_counter() - t0) * 1e6)
     return out
 
 
@@ -132,18 +130,16 @@ def benchmark(ticks: int = 2400, with_pink: bool = True) -> dict:
     gc_was = gc.isenabled()
     gc.disable()
     try:
-        tick_us, solver_us, states = run_controller(model, per_mode)
-        baseline = run_qpsolvers(model, states)
-        pink_us = run_pink(model, states) if with_pink else []
+        t = run(model, per_mode, with_pink)
     finally:
         if gc_was:
             gc.enable()
     result = {
-        "tick_us": _percentiles(tick_us),
-        "baseline_qpsolvers_tick_us": _percentiles(baseline),
-        "pink_us": _percentiles(pink_us) if pink_us else None,
-        "solver_us": {"p50": float(np.percentile(solver_us, 50))},
-        "ticks": len(tick_us),
+        "tick_us": _percentiles(t["tick"]),
+        "baseline_qpsolvers_tick_us": _percentiles(t["qpsolvers"]),
+        "pink_us": _percentiles(t["pink"]) if t["pink"] else None,
+        "solver_us": {"p50": float(np.percentile(t["solver"], 50))},
+        "ticks": len(t["tick"]),
     }
     return result
 
