@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import random
 import struct
+from pathlib import Path
 
 import dynamixel_sdk
 import pytest
@@ -119,3 +120,19 @@ def test_control_table_addresses_agree():
         assert getattr(xm430, ours) == getattr(xm430_bus, theirs), ours
     assert len(xm430.indirect_addresses()) <= xm430_bus.N_INDIRECT
     assert xm430.READ_BLOCK + xm430.READ_BYTES <= xm430.INDIRECT_DATA_1 + xm430_bus.N_INDIRECT
+
+
+def test_spec_test_vectors():
+    """The frames printed in docs/mcu_protocol.md are what the codecs produce."""
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "mcu_protocol.md").read_text()
+    vectors = {
+        "PIVOT": proto.encode_pivot(7, (0.5, -1.2, 1.5)),
+        "ROLLER": proto.encode_roller(8, (3.0, -10.0, 0.0)),
+        "STOP": proto.encode(proto.CMD_STOP, 9),
+        "HEARTBEAT": proto.encode(proto.CMD_HEARTBEAT, 10),
+    }
+    for name, frame in vectors.items():
+        line = next(ln for ln in doc.splitlines() if ln.startswith(f"{name} "))
+        assert line.split(":")[1].strip() == frame.hex(" "), name
+    telemetry = fw.build_telemetry(200, 9, [123456, -5, 0], [1500, -250, 0], [785, -10, 0], 0x21, 3)
+    assert telemetry.hex(" ")[:71] in doc and telemetry.hex(" ")[72:] in doc
