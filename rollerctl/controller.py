@@ -101,7 +101,8 @@ class ControllerSettings:
     pivot_drive_weight: float = 1e3  # transition pivot tracking [cost] / [rad/s]²
     gap_gain: float = 0.1  # [-] fraction of the gap corrected per tick
     gap_rate_max_m_s: float = 0.005  # bound on the gap correction
-    approach_rate_m_s: float = 0.01  # joining finger's closing speed bound
+    approach_gain_1_s: float = 10.0  # joining finger's closing rate per metre of gap [1/s]
+    approach_rate_m_s: float = 0.03  # ... bounded to this speed
     transition_rate_rad_s: float = 1.0  # pivot rate during a transition
     pivot_tolerance_rad: float = math.radians(0.5)  # transition done below this
     contact_tolerance_m: float = 2e-4  # a joining finger is in contact below this gap
@@ -357,7 +358,7 @@ def build_problem_plain(
             support_g.append(gf[:3])
         else:  # APPROACH: close the gap at a bounded speed, softly
             approach_gap = max(approach_gap, c.gap_m)
-            rate = _clamp(c.gap_m / dt, -s.approach_rate_m_s, s.approach_rate_m_s)
+            rate = _clamp(s.approach_gain_1_s * c.gap_m, -s.approach_rate_m_s, s.approach_rate_m_s)
             wa = s.approach_weight * w_lin
             H += wa * np.outer(nrow, nrow)
             g -= wa * rate * nrow
@@ -382,7 +383,7 @@ def build_problem_plain(
             rate = (s.open_proximal_rad - theta[jx]) / dt
             fix(jx, _clamp(rate, -s.open_rate_rad_s, s.open_rate_rad_s))
             fix(jr, 0.0)
-            fix(jp, 0.0 if tgt is None else (tgt - theta[jp]) / dt)
+            fix(jp, 0.0)  # held where it is
             continue
         if not in_transition:
             for j in (jx, jr):
@@ -531,7 +532,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         if roles[i] is Role.OPEN:
             fix(jx, 2)
             fix(jr, 0)
-            fix(jp, 1, 0.0 if tgt is None else tgt)
+            fix(jp, 0)  # held where it is
             continue
         if not in_transition:
             for j in (jx, jr):
@@ -721,7 +722,9 @@ def build_problem(
             wa = s.approach_weight / s.length_scale_m**2
             for k in lay.approach:
                 soft = rows[k, 4]
-                rate = _clamp(float(gap[k]) / dt, -s.approach_rate_m_s, s.approach_rate_m_s)
+                rate = _clamp(
+                    s.approach_gain_1_s * float(gap[k]), -s.approach_rate_m_s, s.approach_rate_m_s
+                )
                 H += wa * np.outer(soft, soft)
                 g -= wa * rate * soft
             approach_gap = float(np.max(gap[lay.approach]))
@@ -871,6 +874,7 @@ class Controller:
         self.active = config.name
         self.goal = config.name
         self._span_rad = 0.0
+        self._span_m = 0.0
         if effort_limits is not None:
             fixed = np.asarray(effort_limits, dtype=float)
             grip = dict.fromkeys(MODES, fixed)
@@ -992,10 +996,10 @@ class Controller:
             self.odometry.integrate(
                 last.drive_J, last.drive_G_T, theta_dot, dt, last.support_J, last.support_G_T
             )
-        if target.configuration != self.goal:
+        if target.configuration != self.goal:  # a new transition (or its cancellation)
             self.goal = target.configuration
-            if self.goal == self.active:
-                self._span_rad = 0.0
+            self._span_rad = 0.0
+            self._span_m = 0.0
         state = ControllerState(theta, self.odometry.pose_G, self.active, self.shape)
         goal_target = Target(target.twist, self.goal, target.weights)
         try:
@@ -1014,6 +1018,7 @@ class Controller:
         if reached and self.active != self.goal:
             self.active = self.goal
             self._span_rad = 0.0
+            self._span_m = 0.0
         q_dot = x[:N_Q]
         nu = x[N_Q:]
         command = self._command(theta, q_dot, problem, dt)
@@ -1037,13 +1042,17 @@ class Controller:
         if self.active == self.goal:
             return 1.0, True
         self._span_rad = max(self._span_rad, problem.pivot_error_rad)
+        self._span_m = max(self._span_m, problem.approach_gap_m)
         s = self.settings
         reached = (
             problem.pivot_error_rad <= s.pivot_tolerance_rad
             and problem.approach_gap_m <= s.contact_tolerance_m
         )
-        progress = 1.0 if self._span_rad <= 0 else 1.0 - problem.pivot_error_rad / self._span_rad
-        return (1.0 if reached else float(np.clip(progress, 0.0, 0.999))), reached
+        progress = min(
+            1.0 if self._span_rad <= 0 else 1.0 - problem.pivot_error_rad / self._span_rad,
+            1.0 if self._span_m <= 0 else 1.0 - problem.approach_gap_m / self._span_m,
+        )
+        return (1.0 if reached else _clamp(progress, 0.0, 0.999)), reached
 
     def _command(
         self, theta: np.ndarray, q_dot: np.ndarray, problem: QPProblem, dt: float

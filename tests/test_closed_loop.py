@@ -147,3 +147,43 @@ def test_fig5_circuit_leaves_net_rx(model):
     # Rolling up at contacts on +Y of the centre turns the ball about −X in G.
     assert -net[0] == pytest.approx(predicted, rel=0.02)
     assert np.linalg.norm(net[1:]) < 1e-6
+
+
+def test_joining_finger_approaches_then_supports(model):
+    """VVx → VVV: finger 3 closes in (≤ 30 mm/s), joins within 0.2 mm, then contact is kept."""
+    ctl, plant = _setup(model, "VVx")
+    q_dot = np.zeros(9)
+    start_gap = plant.contacts()[3].gap_m
+    assert start_gap > 0.03
+    ticks_to_active = None
+    gaps3 = []
+    for k in range(1500):
+        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "VVV"), 0.002)
+        assert diag.status == "solved"
+        q_dot = cmd.velocity_rad_s
+        plant.step(q_dot, 0.002, SOFT12)
+        cs = plant.contacts()
+        assert max(abs(cs[1].gap_m), abs(cs[2].gap_m)) < 1e-6  # fingers 1, 2 never let go
+        gaps3.append(cs[3].gap_m)
+        if diag.active and ticks_to_active is None:
+            ticks_to_active = k
+            assert ctl.last_problem.approach_gap_m <= 2e-4
+        if ticks_to_active is not None and k > ticks_to_active + 100:
+            break
+    assert ticks_to_active is not None and 0.002 * ticks_to_active > start_gap / 0.03
+    assert abs(gaps3[-1]) < 1e-5  # the support's normal row closed the rest
+    assert min(gaps3) > -1e-5  # no overshoot into the ball
+
+
+def test_leaving_finger_opens_and_holds_its_pivot(model):
+    """HHH → HHx: finger 3 opens toward −25°, its roller stops, its pivot stays at 90°."""
+    ctl, plant = _setup(model, "HHH")
+    q_dot = np.zeros(9)
+    for _ in range(300):
+        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "HHx"), 0.002)
+        q_dot = cmd.velocity_rad_s
+        plant.step(q_dot, 0.002, SOFT12)
+    assert diag.active
+    assert plant.theta_rad[7] == pytest.approx(np.pi / 2, abs=1e-9)
+    assert q_dot[8] == 0.0
+    assert plant.theta_rad[6] < np.radians(-20.0)
