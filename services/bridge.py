@@ -116,8 +116,8 @@ class BridgeLoop:
             self.counters["faults"] += 1
         self.faults[driver.name] = fault
         self._retry_at[driver.name] = now + self.config.recover_interval_s
-        if now - self._last_log.get(str(fault), -math.inf) >= LOG_INTERVAL_S:
-            self._last_log[str(fault)] = now
+        if now - self._last_log.get(driver.name, -math.inf) >= LOG_INTERVAL_S:
+            self._last_log[driver.name] = now
             log.error(
                 "fault: %s (holding; retry every %g s)", fault, self.config.recover_interval_s
             )
@@ -180,10 +180,9 @@ class BridgeLoop:
 
     def health(self) -> tuple[str, str]:
         """(state, detail) for the status message."""
-        if self.faults:
-            return "fault", "; ".join(str(f) for f in self.faults.values()) + (
-                " — rollers stopped, joints holding"
-            )
+        faults = tuple(self.faults.values())  # called from the status thread: one snapshot
+        if faults:
+            return "fault", "; ".join(str(f) for f in faults) + " — rollers stopped, joints holding"
         if not self.commanding:
             return "ok", "no fresh cmd/joints: rollers stopped, joints holding"
         return "ok", "commanding"

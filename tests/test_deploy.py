@@ -1,14 +1,17 @@
 """deploy/: systemd units, Zenoh configs (loopback default, LAN access control), install script.
 
-The LAN access-control test runs the shipped ``hub-lan.json5`` access control and user/password
-authentication on TCP loopback: its TLS endpoint is replaced by ``tcp/127.0.0.1:<free
-port>`` (TLS is the transport's encryption; who may publish ``cmd/*`` is decided by the
-usernames, which the test exercises unchanged). Every session here has multicast scouting
-off (the shipped files say so, and the test checks it).
+The LAN access-control test runs the shipped ``hub-lan.json5`` (router, user/password
+authentication, access control) on loopback, its endpoints replaced by free
+``127.0.0.1`` ports: once with the operators on mutual TLS as shipped (certificates
+generated in the test with ``cryptography``; skipped if it is not installed), once over plain
+TCP (same users, same rules). Every session here has multicast scouting off (the shipped
+files say so, and the test checks it).
 """
 
 from __future__ import annotations
 
+import datetime
+import ipaddress
 import json
 import shutil
 import socket
@@ -74,43 +77,133 @@ class _Collector:
             return self.payloads.count(payload)
 
 
-def _lan_session(file: str, port: int, user: str, password: str, **extra: str) -> zenoh.Session:
+def _make_certificates(directory: Path) -> None:
+    """A CA, the robot's certificate (localhost/127.0.0.1) and an operator's, all PEM."""
+    x509 = pytest.importorskip("cryptography.x509", reason="cryptography is not installed")
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    now = datetime.datetime.now(datetime.UTC)
+
+    def name(cn: str) -> x509.Name:
+        return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)])
+
+    def issue(cn, key, issuer, issuer_key, sans=None, ca=False):
+        builder = (
+            x509.CertificateBuilder()
+            .subject_name(name(cn))
+            .issuer_name(issuer)
+            .public_key(key.public_key())
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(now - datetime.timedelta(days=1))
+            .not_valid_after(now + datetime.timedelta(days=1))
+            .add_extension(x509.BasicConstraints(ca=ca, path_length=None), critical=True)
+        )
+        if sans:
+            builder = builder.add_extension(x509.SubjectAlternativeName(sans), critical=False)
+        return builder.sign(issuer_key, hashes.SHA256())
+
+    def save(stem: str, key, cert) -> None:
+        (directory / f"{stem}.pem").write_bytes(cert.public_bytes(serialization.Encoding.PEM))
+        (directory / f"{stem}-key.pem").write_bytes(
+            key.private_bytes(
+                serialization.Encoding.PEM,
+                serialization.PrivateFormat.PKCS8,
+                serialization.NoEncryption(),
+            )
+        )
+
+    ca_key = ec.generate_private_key(ec.SECP256R1())
+    ca = issue("rollerctl-test-ca", ca_key, name("rollerctl-test-ca"), ca_key, ca=True)
+    save("ca", ca_key, ca)
+    robot_sans = [x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
+    for stem, sans in (("robot", robot_sans), ("operator", [x509.DNSName("operator-1")])):
+        key = ec.generate_private_key(ec.SECP256R1())
+        save(stem, key, issue(stem, key, ca.subject, ca_key, sans))
+
+
+def _session(file: str, endpoint: str, user: str, password: str, **json5: str) -> zenoh.Session:
     config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / file))
-    config.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
     config.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
     config.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
-    for key, value in extra.items():
-        config.insert_json5(key, value)
+    for key, value in json5.items():
+        config.insert_json5(key.replace("__", "/"), value)
     assert _get(config, "scouting/multicast/enabled") is False
     return zenoh.open(config)
 
 
-def test_lan_access_control_refuses_unauthorised_commands(tmp_path):
-    """Only operators' cmd/* pass the hub; an authenticated guest reads state, its cmd dropped."""
+@pytest.mark.parametrize("link", ["tcp", "tls"])
+def test_lan_access_control_refuses_unauthorised_commands(tmp_path, link):
+    """Only operators' cmd/* pass the LAN hub; an authenticated guest reads state, cmd dropped.
+
+    ``tls``: the operators connect with mutual TLS (certificates generated here) as shipped;
+    ``tcp``: the same users and rules over plain TCP loopback.
+    """
     credentials = tmp_path / "zenoh-credentials.txt"
     credentials.write_text(
         "rollerctl-controller:pw-controller\nrollerctl-operator:pw-operator\n"
         "rollerctl-guest:pw-guest\n"
     )
-    port = _free_port()
+    local = f"tcp/127.0.0.1:{_free_port()}"
     hub_config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / "hub-lan.json5"))
-    hub_config.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
     hub_config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials)))
+    remote, client_tls = local, {}
+    if link == "tls":
+        _make_certificates(tmp_path)
+        port = _free_port()
+        remote = f"tls/localhost:{port}"
+        for key, stem in (
+            ("root_ca_certificate", "ca"),
+            ("listen_private_key", "robot-key"),
+            ("listen_certificate", "robot"),
+        ):
+            hub_config.insert_json5(
+                f"transport/link/tls/{key}", json.dumps(f"{tmp_path}/{stem}.pem")
+            )
+        client_tls = {
+            f"transport__link__tls__{key}": json.dumps(f"{tmp_path}/{stem}.pem")
+            for key, stem in (
+                ("root_ca_certificate", "ca"),
+                ("connect_private_key", "operator-key"),
+                ("connect_certificate", "operator"),
+            )
+        }
+        listen = [local, f"tls/127.0.0.1:{port}"]
+    else:
+        listen = [local]
+    hub_config.insert_json5("listen/endpoints", json.dumps(listen))
     sessions: list[zenoh.Session] = []
     try:
         hub = zenoh.open(hub_config)  # the bridge's session on the robot
         sessions.append(hub)
         joints_at_bridge = _Collector()
         hub.declare_subscriber("rollerctl/hand0/cmd/joints", joints_at_bridge)
-        controller = _lan_session("local-lan.json5", port, "rollerctl-controller", "pw-controller")
+        controller = _session("local-lan.json5", local, "rollerctl-controller", "pw-controller")
         sessions.append(controller)
         twists_at_controller = _Collector()
         controller.declare_subscriber("rollerctl/hand0/cmd/twist", twists_at_controller)
-        operator = _lan_session("operator-lan.json5", port, "rollerctl-operator", "pw-operator")
-        guest = _lan_session("operator-lan.json5", port, "rollerctl-guest", "pw-guest")
+        operator = _session(
+            "operator-lan.json5", remote, "rollerctl-operator", "pw-operator", **client_tls
+        )
+        guest = _session("operator-lan.json5", remote, "rollerctl-guest", "pw-guest", **client_tls)
         sessions += [operator, guest]
         with pytest.raises(zenoh.ZError):  # a wrong password does not even connect
-            sessions.append(_lan_session("operator-lan.json5", port, "rollerctl-operator", "x"))
+            sessions.append(
+                _session("operator-lan.json5", remote, "rollerctl-operator", "x", **client_tls)
+            )
+        if link == "tls":  # nor does a client without a certificate from the CA
+            no_cert = {"transport__link__tls__enable_mtls": "false"}
+            no_cert["transport__link__tls__root_ca_certificate"] = client_tls[
+                "transport__link__tls__root_ca_certificate"
+            ]
+            with pytest.raises(zenoh.ZError):
+                sessions.append(
+                    _session(
+                        "operator-lan.json5", remote, "rollerctl-operator", "pw-operator", **no_cert
+                    )
+                )
         state_at_guest = _Collector()
         guest.declare_subscriber("rollerctl/hand0/state/joints", state_at_guest)
 
