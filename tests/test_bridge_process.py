@@ -332,3 +332,40 @@ def test_sigterm_sends_stop_and_exits_cleanly(rig):
     assert firmware["roller_cmd_mrad_s"] == [0, 0, 0]
     assert firmware["by_type"].get("0x12", 0) >= stops_before + 3
     assert "Traceback" not in rig.log_path.read_text()
+
+
+def test_a_bug_in_the_loop_stops_the_motors_and_exits_nonzero(tmp_path):
+    """An unexpected exception inside the loop: stop frames reach the firmware, exit code 1."""
+    from rollerctl.transport import Node
+    from services.bridge import BridgeLoop, build_drivers, run
+    from services.bridge_config import load_config
+
+    with (
+        EmulatorProcess("xm430_bus.py", str(tmp_path / "ttyDXL"), "--ids", "1,2,3") as dxl,
+        EmulatorProcess("mcu_emulator.py", str(tmp_path / "ttyMCU")) as mcu,
+    ):
+        path = tmp_path / "bridge.toml"
+        path.write_text(bridge_config_text(dxl.link_path, mcu.link_path))
+        config = load_config(path)
+        loop = BridgeLoop(config, build_drivers(config))
+        real_tick, ticks = loop.tick, [0]
+        spin = JointCommand(name=["roller_1"], position=[0.0], velocity=[2.0], effort=[0.0])
+
+        def buggy_tick(command, age_s, now):  # fault injection: a bug after 100 ticks
+            ticks[0] += 1
+            if ticks[0] == 100:
+                raise ZeroDivisionError("injected bug")
+            return real_tick(spin, 0.0, now)  # a fresh command every tick until then
+
+        loop.tick = buggy_tick
+        node = Node("bridge", make_config(), PREFIX + "_crash", install_signal_handlers=False)
+        with node:
+            assert run(config, node, loop) == 1
+            returned_at = time.monotonic()
+        firmware = mcu.command("state")
+        assert ticks[0] == 100
+        assert firmware["roller_cmd_mrad_s"] == [0, 0, 0]
+        # the rollers were spinning and were stopped by the bridge before run() returned
+        assert firmware["last_stop_time"] is not None
+        assert firmware["last_stop_time"] <= returned_at
+        assert firmware["by_type"].get("0x12", 0) >= 1 + 3  # one at open, three on the way out
