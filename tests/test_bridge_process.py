@@ -365,7 +365,50 @@ def test_a_bug_in_the_loop_stops_the_motors_and_exits_nonzero(tmp_path):
         firmware = mcu.command("state")
         assert ticks[0] == 100
         assert firmware["roller_cmd_mrad_s"] == [0, 0, 0]
-        # the rollers were spinning and were stopped by the bridge before run() returned
+        # the rollers were spinning and were stopped by the bridge's stop frames on its way
+        # out (received around the time run() returned), not 100 ms later by the heartbeat
         assert firmware["last_stop_time"] is not None
-        assert firmware["last_stop_time"] <= returned_at
+        assert firmware["last_stop_time"] - returned_at < 0.05
         assert firmware["by_type"].get("0x12", 0) >= 1 + 3  # one at open, three on the way out
+
+
+def test_bridge_starts_without_a_device_and_picks_it_up(tmp_path):
+    """Microcontroller absent at start: fault, proximal state published; plugged in: recovery."""
+    mcu_link = str(tmp_path / "ttyMCU")
+    with EmulatorProcess("xm430_bus.py", str(tmp_path / "ttyDXL"), "--ids", "1,2,3") as dxl:
+        config = tmp_path / "bridge.toml"
+        config.write_text(bridge_config_text(dxl.link_path, mcu_link))
+        hub = f"tcp/127.0.0.1:{_free_port()}"
+        keys = Keys(PREFIX + "_late")
+        session = open_session(make_config(listen=[hub]))
+        state, sub_state = subscribe_latest(session, keys.state_joints, JointState)
+        status, sub_status = subscribe_latest(session, keys.status("bridge"), Status)
+        with (tmp_path / "bridge.log").open("w") as log:
+            bridge = subprocess.Popen(
+                [
+                    *(sys.executable, "-m", "rollerctl.cli", "bridge", "--config", str(config)),
+                    *("--connect", hub, "--prefix", keys.prefix, "--log-level", "ERROR"),
+                ],
+                cwd=ROOT,
+                env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                stderr=log,
+            )
+            try:
+                faulted = _wait(
+                    lambda: (m := status.get()) is not None and m.state == "fault" and m,
+                    20.0,
+                    "a fault status",
+                )
+                assert "mcu" in faulted.detail and "cannot open" in faulted.detail
+                joints = _wait(lambda: state.get(), 5.0, "state/joints").name
+                assert sorted(joints) == ["proximal_1", "proximal_2", "proximal_3"]
+                with EmulatorProcess("mcu_emulator.py", mcu_link):
+                    _wait(lambda: status.get().state == "ok", 10.0, "recovery")
+                    _wait(lambda: len(state.get().name) == 9, 5.0, "all nine joints")
+                assert bridge.poll() is None
+            finally:
+                bridge.send_signal(signal.SIGTERM)
+                assert bridge.wait(timeout=10) == 0
+                sub_state.undeclare()
+                sub_status.undeclare()
+                session.close()
