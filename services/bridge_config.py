@@ -74,7 +74,7 @@ class BridgeConfig:
     mcu: McuConfig
     joints: dict[str, JointConfig]
     rate_hz: float = 200.0
-    cmd_timeout_s: float = 0.075
+    cmd_timeout_s: float = 0.05
     recover_interval_s: float = 0.5
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -183,7 +183,7 @@ def parse_config(data: dict[str, Any]) -> BridgeConfig:
     root = _Section(data, "")
     bridge = root.section("bridge") if "bridge" in data else _Section({}, "bridge")
     rate_hz = bridge.get("rate_hz", float, 200.0, check=_positive)
-    cmd_timeout_s = bridge.get("cmd_timeout_s", float, 0.075, check=_positive)
+    cmd_timeout_s = bridge.get("cmd_timeout_s", float, 0.05, check=_positive)
     if cmd_timeout_s > 0.1:
         raise ConfigError("bridge.cmd_timeout_s", "must be <= 0.1 s (stale commands stop rollers)")
     recover_interval_s = bridge.get("recover_interval_s", float, 0.5, check=_positive)

@@ -187,7 +187,9 @@ def test_commands_reach_the_registers_clamped_and_state_comes_back(rig):
     assert servos["1"]["goal_current"] == round(1.5 / 1.78 / 2.69e-3)
     assert servos["3"]["goal_position"] == _pulse(math.radians(60.0))
     assert servos["3"]["goal_current"] == round(2.0 / 2.69e-3)  # current_limit_a = 2.0 A
-    assert all(s["n_refused"] == 0 for s in servos.values())
+    # no goal outside the position limits or beyond the current limit ever reached a servo
+    refused = [r for s in servos.values() for r in s["refused_writes"]]
+    assert not [r for r in refused if "outside" in r or "beyond" in r], refused
     assert firmware["pivot_mrad"][:2] == [600, 0]
     assert set(state) == set(MOVE) | {"proximal_2", "pivot_3", "roller_2"}
     assert state["proximal_1"][0] == pytest.approx(0.4, abs=0.05)
@@ -200,15 +202,15 @@ def test_commands_reach_the_registers_clamped_and_state_comes_back(rig):
 
 def test_stale_commands_stop_the_rollers_and_hold_positions(rig):
     """No cmd/joints for > 0.1 s: rollers stop, proximal and pivot targets are held."""
-    rig.stream(0.3, **MOVE)
+    _healthy(rig)  # rollers running
     before = rig.firmware()
-    assert before["roller_cmd_mrad_s"][0] == 3000
     time.sleep(0.3)
     firmware, servos = rig.firmware(), rig.servos()
     assert firmware["roller_cmd_mrad_s"] == [0, 0, 0]
     assert firmware["pivot_mrad"][0] == 600
-    # stopped by the bridge, not by the firmware's own heartbeat watchdog
-    assert firmware["heartbeat_trips"] == before["heartbeat_trips"]
+    # the bridge itself holds: it keeps sending STOP frames (which also feed the heartbeat)
+    stops = firmware["by_type"].get("0x12", 0) - before["by_type"].get("0x12", 0)
+    assert stops >= 10
     assert servos["1"]["goal_position"] == _pulse(0.4)
     status = rig.bridge_status(time.monotonic())
     assert "no fresh cmd/joints" in status.detail

@@ -2,10 +2,12 @@
 
 Speaks the protocol of ``docs/mcu_protocol.md`` through :mod:`services.drivers.mcu_protocol`.
 Per tick :meth:`McuDriver.write` sends ``CMD_PIVOT`` + ``CMD_ROLLER`` (each also feeds the
-firmware's heartbeat watchdog) and :meth:`McuDriver.hold` sends ``CMD_STOP``;
+firmware's heartbeat watchdog; no PIVOT before the firmware has echoed where the pivots
+are, so nothing moves at start-up) and :meth:`McuDriver.hold` sends ``CMD_STOP``;
 :meth:`McuDriver.read` drains the line without blocking and keeps the newest telemetry. The
 firmware streams telemetry on its own (every 5 ms); none for ``telemetry_timeout_s``, a
-severe fault flag, or a serial error raises :class:`DeviceFault`.
+severe fault flag, or a serial error raises :class:`DeviceFault`. Nothing here blocks the
+loop: :meth:`McuDriver.open` does not wait for the first telemetry.
 """
 
 from __future__ import annotations
@@ -32,8 +34,9 @@ class McuDriver(Driver):
         self._serial: serial.Serial | None = None
         self._parser = proto.FrameParser()
         self._seq = 0
-        self._pivot_rad = [0.0, 0.0, 0.0]  # actuator-space targets per channel
-        self._pivot_known = False
+        # actuator-space pivot targets per channel; None until commanded or echoed by the
+        # firmware (no PIVOT frame is sent before all three are known: nothing moves at start)
+        self._pivot_rad: list[float | None] = [None, None, None]
         self._telemetry: proto.Telemetry | None = None
         self._telemetry_time = 0.0
         self._opened_time = 0.0
@@ -56,7 +59,7 @@ class McuDriver(Driver):
         return DeviceFault(self.name, detail, self.joints)
 
     def open(self) -> None:
-        """Open the serial line and wait for the first telemetry frame."""
+        """Open the serial line and send CLEAR_FAULTS + STOP (never waits: see :meth:`read`)."""
         self.close()
         try:
             self._serial = serial.Serial(
@@ -69,17 +72,6 @@ class McuDriver(Driver):
         self._opened_time = time.monotonic()
         self._send(proto.encode(proto.CMD_CLEAR_FAULTS, self._next_seq()))
         self._send(proto.encode(proto.CMD_STOP, self._next_seq()))
-        deadline = self._opened_time + max(0.2, 2 * self.config.telemetry_timeout_s)
-        while self._telemetry is None:
-            self._drain()
-            if time.monotonic() > deadline:
-                self.close()
-                raise self._fault(f"no telemetry on {self.config.port}")
-            time.sleep(0.002)
-        if not self._pivot_known:
-            # start from where the firmware holds the pivots: nothing moves at start-up
-            self._pivot_rad = list(self._telemetry.pivot_echo_rad)
-            self._pivot_known = True
 
     def close(self) -> None:
         """Close the serial line (the firmware's heartbeat stops the rollers)."""
@@ -115,7 +107,9 @@ class McuDriver(Driver):
             target = targets.get(name)
             if target is not None:
                 rollers[joint.address - 1] = joint.mapping.to_actuator_rate(target.velocity_rad_s)
-        self._send(proto.encode_pivot(self._next_seq(), tuple(self._pivot_rad)))
+        pivots = self._pivot_rad
+        if pivots[0] is not None and pivots[1] is not None and pivots[2] is not None:
+            self._send(proto.encode_pivot(self._next_seq(), (pivots[0], pivots[1], pivots[2])))
         self._send(proto.encode_roller(self._next_seq(), tuple(rollers)))
 
     def hold(self) -> None:
@@ -140,14 +134,19 @@ class McuDriver(Driver):
                 continue
             self._telemetry_time = time.monotonic()
             self.telemetry_frames += 1
+            for ch, echo in enumerate(self._telemetry.pivot_echo_rad):
+                if self._pivot_rad[ch] is None:  # hold the pivots where the firmware has them
+                    self._pivot_rad[ch] = echo
 
     def read(self) -> dict[str, JointReading]:
         """Joint state from the newest telemetry."""
         self._drain()
         tlm = self._telemetry
         age_s = time.monotonic() - (self._telemetry_time if tlm else self._opened_time)
-        if tlm is None or age_s > self.config.telemetry_timeout_s:
+        if age_s > self.config.telemetry_timeout_s:
             raise self._fault(f"no valid telemetry for {age_s * 1e3:.0f} ms")
+        if tlm is None:
+            return {}  # just opened: the first telemetry frame is due within 5 ms
         if tlm.fault_flags & proto.FAULT_SEVERE:
             raise self._fault(f"firmware fault {','.join(proto.fault_names(tlm.fault_flags))}")
         if self._count_zero is None:

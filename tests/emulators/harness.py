@@ -62,18 +62,24 @@ class EmulatorProcess:
 
 
 def bridge_config_text(
-    dxl_link: str, mcu_link: str, latency_timer_ms: float = 16.0, **bridge: float
+    dxl_link: str,
+    mcu_link: str,
+    latency_timer_ms: float = 16.0,
+    bus_watchdog_ms: int = 300,
+    **bridge: float,
 ) -> str:
     """A bridge TOML for the emulators: the shipped example with the pty links as ports.
 
-    ``latency_timer_ms`` defaults to 16 ms (the SDK then waits 34 ms for a reply): the
-    emulator is a Python process on a shared CI machine (2 vCPUs, where a process can be
-    descheduled for tens of ms); the robot uses 1 ms.
+    The emulators are Python processes on a shared CI machine (2 vCPUs, where a process can
+    be descheduled for tens of ms), hence wider timing budgets than the robot's:
+    ``latency_timer_ms`` 16 ms (the SDK then waits 34 ms for a reply; robot: 1 ms) and
+    ``bus_watchdog_ms`` 300 ms (robot: 100 ms).
     """
     text = (HERE.parent.parent / "deploy" / "bridge.toml").read_text()
     text = text.replace('"/dev/rollerctl-dxl"', json.dumps(dxl_link))
     text = text.replace('"/dev/rollerctl-mcu"', json.dumps(mcu_link))
     text = text.replace("latency_timer_ms = 1.0", f"latency_timer_ms = {latency_timer_ms!r}")
+    text = text.replace("bus_watchdog_ms = 100", f"bus_watchdog_ms = {bus_watchdog_ms!r}")
     for key, value in bridge.items():
         lines = [ln for ln in text.splitlines() if not ln.startswith(f"{key} =")]
         index = lines.index("[bridge]") + 1
