@@ -269,7 +269,10 @@ def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rollerctl bridge``."""
-    parser = argparse.ArgumentParser(prog="rollerctl bridge", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="rollerctl bridge",
+        description="Hardware bridge: executes cmd/joints on the motors, publishes state/joints.",
+    )
     parser.add_argument(
         "--config", default=DEFAULT_CONFIG, help=f"bridge TOML file (default {DEFAULT_CONFIG})"
     )
