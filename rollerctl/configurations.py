@@ -85,6 +85,39 @@ class Configuration:
         return {i: self.contact_type for i in self.used}
 
 
+#: Table II's couplings (the subscripts of its ✓): commanding the key axis in that
+#: configuration moves the listed axes too. A service lets those follow ("don't care") when
+#: the user leaves them at zero, instead of trading the commanded motion against them.
+COUPLINGS: dict[str, dict[str, tuple[str, ...]]] = {
+    "VVx": {"TX": ("RY",), "RY": ("TX",)},
+    "VVH": {"TZ": ("RX",), "RX": ("TZ",)},
+}
+TWIST_AXES: tuple[str, ...] = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+
+
+def coupling_weights(
+    name: str, twist: np.ndarray, follow_weight: float = 1e-3
+) -> np.ndarray | None:
+    """Twist weights (6) that let the couplings of the commanded axes follow, or None.
+
+    Args:
+        name: the configuration.
+        twist: the commanded twist [m/s, rad/s] (TX … RZ).
+        follow_weight: weight of an axis that follows a commanded one (others: 1).
+    """
+    table = COUPLINGS.get(name)
+    if not table:
+        return None
+    weights = np.ones(6)
+    for axis, followers in table.items():
+        if twist[TWIST_AXES.index(axis)] != 0.0:
+            for f in followers:
+                k = TWIST_AXES.index(f)
+                if twist[k] == 0.0:
+                    weights[k] = follow_weight
+    return None if np.all(weights == 1.0) else weights
+
+
 def _cfg(name: str) -> Configuration:
     roles = {i + 1: (None if ch == "x" else ch) for i, ch in enumerate(name)}
     return Configuration(name=name, roles=roles)
@@ -117,8 +150,9 @@ class NominalRule:
 
 _DEG = math.pi / 180.0
 NOMINAL_RULES: dict[str, NominalRule] = {
-    # Ball resting on two horizontal rollers (Eq. 4, + sign), fingers closed to 10°.
-    "HHx": NominalRule(("z",), ("gap1",), {"y": 0.0, "p12": 10 * _DEG}),
+    # Ball just above two horizontal rollers (Eq. 4, + sign), fingers closed to 3°: the
+    # contacts are nearly horizontal, far from the singular T_Z of a ball sitting on top.
+    "HHx": NominalRule(("z",), ("gap1",), {"y": 0.0, "p12": 3 * _DEG}),
     # Ball centre on both pivot axes: contact at mid-roller for every pivot angle.
     "VVx": NominalRule(("z", "p12"), ("gap1", "axial1"), {"y": 0.0}),
     "PPx": NominalRule(("z", "p12"), ("gap1", "axial1"), {"y": 0.0}),
@@ -126,8 +160,9 @@ NOMINAL_RULES: dict[str, NominalRule] = {
     "VVH": NominalRule(("y", "z", "p12"), ("gap1", "gap3", "axial1"), {"p3": 5 * _DEG}),
     "VVV": NominalRule(("y", "z", "p12", "p3"), ("gap1", "gap3", "axial1", "axial3")),
     # Ball resting on three horizontal rollers, its centre inside the triangle of contacts
-    # (8 mm toward finger 3 from the rollers 1-2 line, within their half-length).
-    "HHH": NominalRule(("z", "p12"), ("gap1", "gap3"), {"y": 0.008, "p3": 4 * _DEG}),
+    # (4 mm toward finger 3 from the rollers 1-2 line), fingers nearly open: contacts low on
+    # the ball are close to the singular T_Z.
+    "HHH": NominalRule(("z", "p12"), ("gap1", "gap3"), {"y": 0.004, "p3": 1 * _DEG}),
 }
 _START = {"y": 0.01, "z": 0.09, "p12": 2 * _DEG, "p3": 5 * _DEG}
 

@@ -97,10 +97,21 @@ class ControllerSettings:
     regularisation: float = 1e-6  # ε [cost] / [rad/s]²
     slip_weight: float = 0.01  # support slip, relative to the twist weight at the length scale
     spin_weight: float = 0.01  # support spin [cost] / [rad/s]²
+    #: Driving contacts' spin about the normal, penalised rather than hard: a hard spin row
+    #: makes R_Z in VVV infeasible as soon as a roller tilts by a fraction of a degree (its
+    #: normal gains a vertical component), and torsional friction is finite anyway.
+    drive_spin_weight: float = 100.0  # [cost] / [rad/s]²
+    #: Joints of a used finger that its configuration does not move (a P finger's proximal
+    #: and roller): penalised, not locked, so that they absorb the small geometric
+    #: mismatches of a real grasp (a hard lock makes PPx ill-posed off the exact pose).
+    still_weight: float = 100.0  # [cost] / [rad/s]²
     approach_weight: float = 1.0  # joining finger's gap closing (relative, at the length scale)
     pivot_drive_weight: float = 1e3  # transition pivot tracking [cost] / [rad/s]²
     gap_gain: float = 0.1  # [-] fraction of the gap corrected per tick
     gap_rate_max_m_s: float = 0.005  # bound on the gap correction
+    #: A squeezed contact is compressed (neoprene, ~0.4 mm at the grip force): negative gaps
+    #: down to this are the grasp, not an error to correct (only beyond it, or a gap > 0).
+    compression_m: float = 1e-3
     approach_gain_1_s: float = 10.0  # joining finger's closing rate per metre of gap [1/s]
     approach_rate_m_s: float = 0.03  # ... bounded to this speed
     transition_rate_rad_s: float = 1.0  # pivot rate during a transition
@@ -108,7 +119,13 @@ class ControllerSettings:
     contact_tolerance_m: float = 2e-4  # a joining finger is in contact below this gap
     open_proximal_rad: float = math.radians(-25.0)  # unused fingers open to here
     open_rate_rad_s: float = 1.0
-    preload_rad: float = math.radians(3.0)  # proximal target pressed into the object
+    preload_rad: float = math.radians(1.0)  # proximal target pressed into the object
+    #: Position targets integrate the commanded rates (the reference), kept within this band
+    #: of the measured angle so that a blocked joint cannot wind its reference up.
+    reference_band_rad: float = math.radians(2.5)
+    #: Gain [-] of the per-tick correction of the object centre from the contact gaps of the
+    #: measured joints (rollerctl.estimation); 0 disables it.
+    contact_fit_gain: float = 1.0
     eps_abs: float = 1e-7
     max_iter: int = 200
 
@@ -334,17 +351,16 @@ def build_problem_plain(
         spin = np.concatenate((n @ jf[3:], -(n @ gf[3:])))
         nrow = n @ lin
         closing[k] = 1.0 if nrow[PROXIMAL_IDX[k]] >= 0.0 else -1.0
-        gap_rate = _clamp(s.gap_gain * c.gap_m / dt, -s.gap_rate_max_m_s, s.gap_rate_max_m_s)
+        gap_eff = max(c.gap_m, 0.0) + min(c.gap_m + s.compression_m, 0.0)
+        gap_rate = _clamp(s.gap_gain * gap_eff / dt, -s.gap_rate_max_m_s, s.gap_rate_max_m_s)
         if role in (Role.DRIVE, Role.DRIVE_POINT):
             rows_a.append(lin)
             rows_b += list(gap_rate * n)
             labels += [f"noslip/{i}/x", f"noslip/{i}/y", f"noslip/{i}/z"]
             drive_j.append(jf[:3])
             drive_g.append(gf[:3])
-            if role is Role.DRIVE:
-                rows_a.append(spin[None, :])
-                rows_b.append(0.0)
-                labels.append(f"noslip/{i}/spin")
+            if role is Role.DRIVE:  # spin: penalised (see drive_spin_weight)
+                H += s.drive_spin_weight * np.outer(spin, spin)
                 drive_j.append((n @ jf[3:])[None, :])
                 drive_g.append((n @ gf[3:])[None, :])
         elif role is Role.SUPPORT:
@@ -388,7 +404,7 @@ def build_problem_plain(
         if not in_transition:
             for j in (jx, jr):
                 if j not in moving:
-                    fix(j, 0.0)
+                    H[j, j] += s.still_weight  # not the configuration's motion: kept still
         if tgt is None:
             continue  # P pivot: free (synchronised below)
         err = tgt - theta[jp]
@@ -446,7 +462,7 @@ class _Layout:
     contact_rows: np.ndarray  # indices into the stacked (K·5) contact rows → hard rows
     drive_rows: np.ndarray  # indices into the stacked contact rows: odometry primary rows
     support_rows: np.ndarray  # support fingers' linear rows (odometry secondary rows)
-    support_soft: np.ndarray  # support fingers' tangential + spin rows (soft)
+    support_soft: np.ndarray  # soft rows: support slip and spin, driving contacts' spin
     support_soft_w: np.ndarray  # their weights
     approach: np.ndarray  # positions (in contact_fingers) of joining fingers
     fixed_index: np.ndarray  # joint index of each fixed-rate row
@@ -459,6 +475,7 @@ class _Layout:
     error_pivots: np.ndarray  # pivots whose error counts for the progress
     error_targets: np.ndarray
     proximal_of: np.ndarray  # per contact finger: its proximal joint index
+    still: np.ndarray  # joints of used fingers the configuration does not move (penalised)
     labels: list[str]
     free: np.ndarray  # (9,) bool: joints without a fixed-rate row
 
@@ -493,7 +510,9 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         base = ROWS_PER_CONTACT * k
         role = roles[i]
         if role is Role.DRIVE:
-            picks: tuple[int, ...] = (0, 1, 2, 3)
+            picks: tuple[int, ...] = (0, 1, 2)
+            support_soft.append(base + 3)  # the spin, penalised
+            support_w.append(s.drive_spin_weight)
         elif role is Role.DRIVE_POINT:
             picks = (0, 1, 2)
         elif role is Role.SUPPORT:
@@ -508,6 +527,8 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
             approach.append(k)
         if role in (Role.DRIVE, Role.DRIVE_POINT):
             drive_rows += [base + r for r in picks]
+            if role is Role.DRIVE:
+                drive_rows.append(base + 3)  # odometry keeps the spin row
         contact_rows += [base + r for r in picks]
         labels += [f"noslip/{i}/{names[r]}" for r in picks]
     pivots = pivot_targets(goal)
@@ -517,6 +538,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
     f_target: list[float] = []
     d_piv: list[int] = []
     d_tgt: list[float] = []
+    still: list[int] = []
     e_piv: list[int] = []
     e_tgt: list[float] = []
 
@@ -537,7 +559,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         if not in_transition:
             for j in (jx, jr):
                 if j not in moving:
-                    fix(j, 0)
+                    still.append(j)
         if tgt is None:
             continue
         e_piv.append(jp)
@@ -580,6 +602,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         error_pivots=ints(e_piv),
         error_targets=np.array(e_tgt),
         proximal_of=ints([PROXIMAL_IDX[i - 1] for i in fingers]),
+        still=ints(still),
         labels=labels,
         free=~np.isin(np.arange(N_Q), f_index),
     )
@@ -658,6 +681,7 @@ def build_problem(
     if target.weights is not None:
         w_twist *= np.asarray(target.weights, dtype=float)
     diag[:N_Q] = s.regularisation
+    diag[lay.still] += s.still_weight
     diag[N_Q:] = w_twist
     g[N_Q:] = -w_twist * np.asarray(target.twist, dtype=float)
 
@@ -707,8 +731,9 @@ def build_problem(
         rows[:, 4] = (normal[:, :, None] * rows[:, :3]).sum(axis=1)
         flat = rows.reshape(-1, N_X)
         a_contact = flat[lay.contact_rows]
+        gap_eff = np.maximum(gap, 0.0) + np.minimum(gap + s.compression_m, 0.0)
         gap_rate = np.minimum(
-            np.maximum(s.gap_gain / dt * gap, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
+            np.maximum(s.gap_gain / dt * gap_eff, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
         )
         b_all = np.zeros((n_c, ROWS_PER_CONTACT))
         b_all[:, :3] = gap_rate[:, None] * normal
@@ -899,6 +924,7 @@ class Controller:
         self._initialised = False
         self._last_problem: QPProblem | None = None
         self.last_problem: QPProblem | None = None
+        self._reference: np.ndarray | None = None  # integrated joint reference [rad]
 
     @property
     def object_pose_G(self) -> pin.SE3:
@@ -911,6 +937,7 @@ class Controller:
         if configuration_name is not None:
             self.active = self.goal = configuration(configuration_name).name
         self._last_problem = None
+        self._reference = None
 
     def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
         """Blend an external object pose measurement into the estimate."""
@@ -1000,10 +1027,13 @@ class Controller:
             self.goal = target.configuration
             self._span_rad = 0.0
             self._span_m = 0.0
+        updated = self._fit_contacts(theta)
         state = ControllerState(theta, self.odometry.pose_G, self.active, self.shape)
         goal_target = Target(target.twist, self.goal, target.weights)
         try:
-            problem = build_problem(self.model, state, goal_target, dt, self.settings)
+            problem = build_problem(
+                self.model, state, goal_target, dt, self.settings, update=not updated
+            )
         except ContactError as exc:
             return self._safe(theta, f"contact: {exc}", 0, 0.0, target)
         self._last_problem = problem
@@ -1038,6 +1068,34 @@ class Controller:
         )
         return command, diag
 
+    def contact_fingers(self) -> tuple[int, ...]:
+        """Fingers touching the object in the last tick (driving or supporting)."""
+        problem = self._last_problem
+        roles = problem.roles if problem is not None else CONTROL_ROLES[self.active]
+        return tuple(i for i, r in roles.items() if r not in (Role.OPEN, Role.APPROACH))
+
+    def _fit_contacts(self, theta: np.ndarray) -> bool:
+        """Move the estimated centre to fit the measured contacts; True if the model was updated.
+
+        The joints measure the object's centre along the contact normals; odometry alone
+        does not see the compliance of a squeezed contact and drifts. See
+        :mod:`rollerctl.estimation`.
+        """
+        gain = self.settings.contact_fit_gain
+        fingers = self.contact_fingers()
+        if gain <= 0.0 or not fingers:
+            return False
+        from rollerctl.estimation import fit_centre_to_contacts
+
+        try:
+            pose, _ = fit_centre_to_contacts(
+                self.model, theta, self.shape, self.odometry.pose_G, fingers
+            )
+        except ContactError:
+            return True
+        self.odometry.correct(pose, gain)
+        return True
+
     def _progress(self, problem: QPProblem) -> tuple[float, bool]:
         if self.active == self.goal:
             return 1.0, True
@@ -1057,7 +1115,14 @@ class Controller:
     def _command(
         self, theta: np.ndarray, q_dot: np.ndarray, problem: QPProblem, dt: float
     ) -> Command:
-        position = theta + q_dot * dt
+        # The reference integrates the commanded rates (a finger that must yield gets a
+        # target behind it, not one re-anchored on its measured angle every tick), within a
+        # band of the measurement against wind-up.
+        band = self.settings.reference_band_rad
+        ref = theta if self._reference is None else self._reference
+        ref = np.minimum(np.maximum(ref + q_dot * dt, theta - band), theta + band)
+        self._reference = ref
+        position = ref.copy()
         # Used fingers press into the object (proximal_closing is 0 for the others).
         position[PROXIMAL_IDX] += self.settings.preload_rad * problem.proximal_closing
         position = np.minimum(np.maximum(position, self.model.lower_rad), self.model.upper_rad)

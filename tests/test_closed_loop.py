@@ -15,7 +15,12 @@ import pytest
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
-from rollerctl.controller import Controller, JointState, Target
+from rollerctl.controller import (
+    Controller,
+    ControllerSettings,
+    JointState,
+    Target,
+)
 from rollerctl.grasp import ContactType
 from rollerctl.model import HandModel
 from rollerctl.odometry import KinematicPlant, integrate_pose
@@ -31,9 +36,11 @@ def model() -> HandModel:
     return HandModel()
 
 
-def _setup(model, mode):
+def _setup(model, mode, settings=None):
     g = nominal_grasp(mode, R, model)
-    ctl = Controller(model, mode)
+    ctl = (
+        Controller(model, mode) if settings is None else Controller(model, mode, settings=settings)
+    )
     plant = KinematicPlant(model, Sphere(R), g.q, pin.SE3(np.eye(3), g.object_position_G))
     return ctl, plant
 
@@ -150,8 +157,12 @@ def test_fig5_circuit_leaves_net_rx(model):
 
 
 def test_joining_finger_approaches_then_supports(model):
-    """VVx → VVV: finger 3 closes in (≤ 30 mm/s), joins within 0.2 mm, then contact is kept."""
-    ctl, plant = _setup(model, "VVx")
+    """VVx → VVV: finger 3 closes in (≤ 30 mm/s), joins within 0.2 mm, then contact is kept.
+
+    The estimator's contact fit is off: the exact plant has no compliance to fit, and the
+    test is about the QP's normal row closing the last 0.2 mm.
+    """
+    ctl, plant = _setup(model, "VVx", ControllerSettings(contact_fit_gain=0.0))
     q_dot = np.zeros(9)
     start_gap = plant.contacts()[3].gap_m
     assert start_gap > 0.03

@@ -10,6 +10,7 @@ from rollerctl.analysis import AXES, reachable_twists
 from rollerctl.configurations import MODES, nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.controller import (
+    DEFAULT_SETTINGS,
     N_NU,
     N_Q,
     Controller,
@@ -23,7 +24,7 @@ from rollerctl.controller import (
 from rollerctl.grasp import ContactType
 from rollerctl.model import HandModel
 from rollerctl.odometry import KinematicPlant
-from rollerctl.params import NOMINAL_SPHERE
+from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 
 DT = 0.001
 R = NOMINAL_SPHERE.radius
@@ -52,12 +53,18 @@ def _unit(axis: str) -> np.ndarray:
 
 
 def test_problem_rows_follow_the_role_table(model, grasps):
-    """VVV: soft no-slip rows for fingers 1, 2, one normal row for support 3, pivots held."""
+    """VVV: no-slip rows for fingers 1, 2 (spin penalised), a normal row for 3, pivots held."""
     p = build_problem(model, _state(grasps["VVV"], "VVV"), Target(_unit("RZ"), "VVV"), DT)
     assert p.H.shape == (15, 15) and p.A.shape == (len(p.eq_labels), 15)
     assert p.roles == {1: Role.DRIVE, 2: Role.DRIVE, 3: Role.SUPPORT}
     for i in (1, 2):
-        assert {f"noslip/{i}/{r}" for r in ("x", "y", "z", "spin")} <= set(p.eq_labels)
+        assert {f"noslip/{i}/{r}" for r in ("x", "y", "z")} <= set(p.eq_labels)
+        assert f"noslip/{i}/spin" not in p.eq_labels
+    # The drive spin rows are in the cost: a spin mismatch of fingers 1/2 costs weight·spin².
+    assert p.drive_J.shape[0] == 8  # odometry keeps [x, y, z, spin] per driving finger
+    spin_rows = np.hstack((p.drive_J[[3, 7]], -p.drive_G_T[[3, 7]]))
+    h_spin = DEFAULT_SETTINGS.drive_spin_weight * spin_rows.T @ spin_rows
+    assert np.all(np.linalg.eigvalsh(p.H - h_spin) > -1e-9)
     assert "noslip/3/n" in p.eq_labels and "noslip/3/x" not in p.eq_labels
     assert {"fix/pivot_1", "fix/pivot_2", "fix/pivot_3"} <= set(p.eq_labels)
     np.testing.assert_allclose(p.H, p.H.T, atol=1e-12)
@@ -77,13 +84,15 @@ def test_unused_finger_is_opened_and_its_roller_stopped(model, grasps):
 
 
 def test_ppx_pivots_are_synchronised_and_other_joints_held(model, grasps):
-    """PPx: a sync row ties the pivots (finger 2 mirrored); proximals and rollers fixed."""
+    """PPx: a sync row ties the pivots (finger 2 mirrored); proximals and rollers kept still."""
     p = build_problem(model, _state(grasps["PPx"], "PPx"), Target(_unit("RX"), "PPx"), DT)
     assert "sync/pivots" in p.eq_labels
-    for name in ("proximal_1", "roller_1", "proximal_2", "roller_2"):
-        assert f"fix/{name}" in p.eq_labels
+    for j in (0, 2, 3, 5):  # proximal and roller of fingers 1, 2: penalised, not locked
+        assert f"fix/{JOINT_NAMES[j]}" not in p.eq_labels
+        assert p.H[j, j] >= DEFAULT_SETTINGS.still_weight
     x = solve_reference(p)
     assert x[1] == pytest.approx(-x[4], abs=1e-9) and abs(x[1]) > 0.1
+    assert np.abs(x[[0, 2, 3, 5]]).max() < 1e-6  # at the exact pose they need not move
 
 
 def _random_walk_states(model, grasps, rng, ticks=40):
@@ -165,11 +174,17 @@ def test_pure_motions_are_produced_exactly(model, grasps, mode):
 
 
 def test_none_motions_are_not_produced(model, grasps):
-    """Axes Table II marks impossible stay (almost) zero: HHx T_Y, PPx T_Z, HHH R_Z."""
+    """Axes Table II marks impossible stay (almost) zero: HHx T_Y, PPx T_Z, HHH R_Z.
+
+    Measured in length-scaled units (rotation × R): the penalised drive spin lets through
+    a leak of the order of 1/drive_spin_weight, never more than 1 % of the command.
+    """
+    scale = np.array([1.0, 1.0, 1.0, R, R, R])
     for mode, axis in (("HHx", "TY"), ("PPx", "TZ"), ("HHH", "RZ"), ("VVx", "TZ")):
         p = build_problem(model, _state(grasps[mode], mode), Target(_unit(axis), mode), DT)
         x = solve_reference(p)
-        assert np.abs(x[N_Q:]).max() < 1e-3 * np.abs(_unit(axis)).max(), (mode, axis)
+        produced = np.abs(x[N_Q:] * scale).max()
+        assert produced < 1e-2 * np.abs(_unit(axis) * scale).max(), (mode, axis)
 
 
 def test_coupled_motion_follows_the_predicted_coupling(model, grasps):

@@ -1,0 +1,118 @@
+"""Controller and PyBullet scene in one process, in lockstep: a deterministic closed loop.
+
+The same pieces as the processes, without the network: the controller of
+:mod:`rollerctl.controller` ticks every ``control_period_s``; its command goes through the
+same wire message and the same :func:`sim.process.targets_from_command` as over Zenoh; the
+scene steps the physics in between. The controller sees only joint states (odometry); the
+ground truth only measures. Used by tests "in simulation" and for quick experiments::
+
+    loop = Lockstep("VVV")
+    trace = loop.run(np.array([0, 0, 0, 0, 0, 0.5]), duration_s=2.0)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.configurations import coupling_weights, nominal_grasp
+from rollerctl.contact import Sphere
+from rollerctl.controller import Controller, Diagnostics, JointState, Target
+from rollerctl.messages import JointCommand
+from rollerctl.model import PROXIMAL_IDX, HandModel
+from rollerctl.params import NOMINAL_SPHERE
+from sim.process import targets_from_command
+from sim.scene import ObjectSpec, Scene
+
+
+@dataclass
+class Trace:
+    """What a run did: ground truth and the controller's view, one row per tick."""
+
+    t_s: list[float] = field(default_factory=list)
+    position_G: list[np.ndarray] = field(default_factory=list)
+    rotation_G: list[np.ndarray] = field(default_factory=list)
+    estimate_G: list[np.ndarray] = field(default_factory=list)
+    twist_qp: list[np.ndarray] = field(default_factory=list)
+    status: list[str] = field(default_factory=list)
+
+    def average_twist(self) -> np.ndarray:
+        """Average achieved twist (ground truth) [m/s, rad/s] over the run, in G."""
+        dt = self.t_s[-1] - self.t_s[0]
+        v = (self.position_G[-1] - self.position_G[0]) / dt
+        w = pin.log3(self.rotation_G[-1] @ self.rotation_G[0].T) / dt
+        return np.concatenate((v, w))
+
+    def drift_m(self) -> float:
+        """Distance [m] of the ball's centre from its start at the end of the run."""
+        return float(np.linalg.norm(self.position_G[-1] - self.position_G[0]))
+
+
+class Lockstep:
+    """A settled grasp in PyBullet and a controller driving it tick by tick."""
+
+    def __init__(
+        self,
+        mode: str = "VVV",
+        radius_m: float = NOMINAL_SPHERE.radius,
+        mass_kg: float = NOMINAL_SPHERE.mass_kg,
+        control_period_s: float = 0.002,
+        scene: Scene | None = None,
+        grip_effort: float | None = None,
+    ) -> None:
+        self.scene = scene or Scene(ObjectSpec.sphere(radius_m, mass_kg))
+        grasp = nominal_grasp(mode, radius_m)
+        self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
+        model = HandModel()
+        efforts = None
+        if grip_effort is not None:  # one proximal effort limit instead of the grip table
+            efforts = np.array(model.effort_limit, dtype=float)
+            efforts[PROXIMAL_IDX] = grip_effort
+        self.controller = Controller(
+            model, mode, shape=Sphere(radius_m), object_mass_kg=mass_kg, effort_limits=efforts
+        )
+        self.dt_s = control_period_s
+        self.substeps = max(1, round(control_period_s / self.scene.timestep_s))
+        self.mode = mode
+        self.last: Diagnostics | None = None
+
+    def tick(self, twist_G: np.ndarray) -> Diagnostics:
+        """One control tick followed by the physics steps of one control period."""
+        js = self.scene.joint_state()
+        twist = np.asarray(twist_G, dtype=float)
+        cmd, diag = self.controller.step(
+            JointState(js.position_rad, js.velocity_rad_s),
+            Target(twist, self.mode, coupling_weights(self.controller.active, twist)),
+            self.dt_s,
+        )
+        msg = JointCommand(
+            name=list(cmd.names),
+            position=cmd.position_rad.tolist(),
+            velocity=cmd.velocity_rad_s.tolist(),
+            effort=cmd.effort.tolist(),
+            stamp=time.time(),
+        )
+        self.scene.command(targets_from_command(msg), self.scene.time_s)
+        self.scene.step(self.substeps)
+        self.last = diag
+        return diag
+
+    def run(self, twist_G: np.ndarray, duration_s: float, mode: str | None = None) -> Trace:
+        """Hold ``twist_G`` for ``duration_s`` (in ``mode`` if given); the trace of it."""
+        if mode is not None:
+            self.mode = mode
+        trace = Trace()
+        for _ in range(max(1, round(duration_s / self.dt_s))):
+            diag = self.tick(twist_G)
+            o = self.scene.object_state()
+            x, y, z, w = o.orientation_xyzw
+            trace.t_s.append(self.scene.time_s)
+            trace.position_G.append(np.array(o.position_m))
+            trace.rotation_G.append(pin.Quaternion(w, x, y, z).normalized().matrix())
+            trace.estimate_G.append(diag.object_pose_G.translation.copy())
+            trace.twist_qp.append(diag.twist.copy())
+            trace.status.append(diag.status)
+        return trace
