@@ -30,9 +30,8 @@ import signal
 import sys
 import time
 
-import sdnotify
-
 from rollerctl.messages import JointCommand, JointState, Status
+from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 from services.bridge_config import BridgeConfig, ConfigError, load_config
 from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
@@ -40,7 +39,6 @@ from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
 log = logging.getLogger("rollerctl.bridge")
 DEFAULT_CONFIG = "/etc/rollerctl/bridge.toml"
 STOP_CYCLES = 3  # stop commands sent on exit (one may be lost on a noisy line)
-WATCHDOG_PERIOD_S = 0.1  # WATCHDOG=1 at most this often (WatchdogSec is seconds)
 LOG_INTERVAL_S = 2.0  # the same fault is logged at most this often
 
 
@@ -218,20 +216,17 @@ class RateMeter:
 
 def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
     """The bridge's main loop inside an open node; returns the exit code."""
-    notifier = sdnotify.SystemdNotifier()
-    if notifier.socket is not None:  # never let a slow reader of NOTIFY_SOCKET block the loop
-        notifier.socket.setblocking(False)
+    notifier = SystemdNotifier()
     commands = node.latest(node.keys.cmd_joints, JointCommand)
     state_pub = node.publisher(node.keys.state_joints)
     period_s = 1.0 / config.rate_hz
     overruns = 0
     exit_code = 0
-    last_watchdog = -math.inf
     tick_ms_mean = window_max_ms = 0.0  # tick work time: running mean, max over 1 s
     window_start = time.monotonic()
     try:
         loop.open(time.monotonic())
-        notifier.notify("READY=1")
+        notifier.ready()
         next_s = time.monotonic()
         while not node.stop.is_set():
             now = time.monotonic()
@@ -246,9 +241,7 @@ def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
                 loop.counters["tick_ms_max"] = window_max_ms
                 window_max_ms, window_start = 0.0, now
             loop.counters["tick_ms_mean"] = tick_ms_mean
-            if now - last_watchdog >= WATCHDOG_PERIOD_S:
-                notifier.notify("WATCHDOG=1")
-                last_watchdog = now
+            notifier.kick(now)
             next_s += period_s
             delay = next_s - time.monotonic()
             if delay > 0:
@@ -262,7 +255,7 @@ def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
         log.exception("bridge loop failed; stopping the motors")
         exit_code = 1
     finally:
-        notifier.notify("STOPPING=1")
+        notifier.stopping()
         loop.stop()
     return exit_code
 

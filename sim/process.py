@@ -37,6 +37,7 @@ from rollerctl.configurations import MODES, nominal_grasp
 from rollerctl.exceptions import RollerctlError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
+from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 from sim.scene import (
     COMMAND_TIMEOUT_S,
@@ -232,8 +233,11 @@ class SimLoop:
         next_state = next_object = t0
         next_snapshot = scene.time_s
         snapshot_index = 0
+        notifier = SystemdNotifier()
+        notifier.ready()
         while not node.stop.is_set():
             now = time.monotonic()
+            notifier.kick(now)
             due = int((now - t0) * self.speed / dt) - sim0
             if due > MAX_CATCH_UP_STEPS:
                 self.lag_resets += 1
@@ -267,6 +271,7 @@ class SimLoop:
             delay = wake - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+        notifier.stopping()
         self.shutdown(state_pub)
 
     def shutdown(self, state_pub) -> None:
