@@ -24,11 +24,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
-from rollerctl.configurations import MODES
+from rollerctl.configurations import MODES, coupling_weights
 from rollerctl.messages import JointCommand, JointState, ModeCommand, ObjectState, Status, Twist
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.ratelimit import RateLimitedLog
+from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 
 COMPONENT = "controller"
@@ -54,6 +56,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--use-measured-pose",
         action="store_true",
         help="correct the odometry with state/object_measured when it is fresh",
+    )
+    p.add_argument(
+        "--friction", type=float, default=NOMINAL_SPHERE.friction, help="object friction μ"
+    )
+    p.add_argument(
+        "--grip-effort",
+        type=float,
+        default=None,
+        help="proximal effort limit [N·m] (XM430 goal current) for every configuration "
+        "(default: the grip-force QP of rollerctl.grasp_force from --mass and --friction)",
     )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_zenoh_arguments(p)
@@ -110,13 +122,26 @@ class ControllerService:
     """The loop around the pure controller: inputs, clock, outputs, status."""
 
     def __init__(self, args: argparse.Namespace) -> None:
+        from rollerctl.contact import Sphere
         from rollerctl.controller import Controller  # heavy: Pinocchio + proxsuite
+        from rollerctl.model import PROXIMAL_IDX, HandModel
 
         self.args = args
         self.dt_s = 1.0 / float(args.rate)
-        self.controller = Controller.for_sphere(
-            mode=args.mode, radius_m=args.radius, mass_kg=args.mass, dt_s=self.dt_s
+        model = HandModel()
+        efforts = None
+        if args.grip_effort is not None:  # one proximal effort instead of the grip table
+            efforts = np.array(model.effort_limit, dtype=float)
+            efforts[PROXIMAL_IDX] = args.grip_effort
+        self.controller = Controller(
+            model,
+            args.mode,
+            shape=Sphere(args.radius),
+            object_mass_kg=args.mass,
+            friction=args.friction,
+            effort_limits=efforts,
         )
+        self.goal = args.mode
         self.stats = LoopStats(configuration=args.mode)
         self.errors_log = RateLimitedLog(log, 2.0)
         self._lock = threading.Lock()
@@ -142,7 +167,7 @@ class ControllerService:
             "transition_progress": round(s.transition_progress, 3),
             "remainder_norm": round(s.remainder_norm, 6),
         }
-        detail = f"{s.detail}; mode {s.configuration}; qp {s.qp_status}"
+        detail = f"{s.detail}; mode {s.configuration}; goal {self.goal}; qp {s.qp_status}"
         return Status(component=COMPONENT, state=state, detail=detail, counters=counters)
 
     def run(self, node: Node) -> None:
@@ -155,6 +180,8 @@ class ControllerService:
         cmd_pub = node.publisher(keys.cmd_joints)
         obj_pub = node.publisher(keys.state_object)
         object_every = max(1, round(args.rate / args.object_rate))
+        notifier = SystemdNotifier()
+        notifier.ready()
         modes_seen = 0
         next_tick = time.monotonic()
         last_state: JointState | None = None
@@ -168,6 +195,7 @@ class ControllerService:
                 self.stats.missed_deadlines += 1
                 next_tick = now  # do not try to catch up with a burst
             next_tick += self.dt_s
+            notifier.kick(now)
             t_start = time.perf_counter()
             state = state_in.get_fresh(args.state_timeout)
             if state is None:
@@ -205,51 +233,67 @@ class ControllerService:
             tick_us = (time.perf_counter() - t_start) * 1e6
             self.stats.last_tick_us = tick_us
             self.stats.max_tick_us = max(self.stats.max_tick_us, tick_us)
+        notifier.stopping()
         hold = hold_command(last_state)
         if hold is not None:
             for _ in range(3):  # stop commands on the way out
                 cmd_pub.put(hold)
 
     def _set_mode(self, mode: str) -> None:
-        try:
-            self.controller.set_configuration(mode)
-        except Exception as error:
-            self.errors_log.warning("mode", "mode %r refused: %s", mode, error)
+        if mode not in MODES:  # already validated on the wire; kept as a guard
+            self.errors_log.warning("mode", "mode %r refused", mode)
             return
-        self.stats.mode_changes += 1
-        log.info("configuration -> %s", mode)
+        if mode != self.goal:
+            self.goal = mode
+            self.stats.mode_changes += 1
+            log.info("configuration goal -> %s", mode)
 
     def _tick(
         self, state: JointState, twist_G: np.ndarray, measured: ObjectState | None
     ) -> tuple[JointCommand, ObjectState]:
+        from rollerctl.contact import pose_from_position
+        from rollerctl.controller import JointState as MeasuredJoints
+        from rollerctl.controller import Target
+
         by_name = state.as_dict()
+        missing = [n for n in JOINT_NAMES if n not in by_name]
+        if missing:
+            raise ValueError(f"state/joints lacks {missing}")
         theta = np.array([by_name[n][0] for n in JOINT_NAMES])
         theta_dot = np.array([by_name[n][1] for n in JOINT_NAMES])
         if measured is not None:
-            self.controller.correct_pose(
-                np.array(measured.position), np.array(measured.orientation)
+            self.controller.correct(
+                pose_from_position(np.array(measured.position), np.array(measured.orientation))
             )
-        out = self.controller.step(theta, theta_dot, twist_G, self.dt_s)
+        weights = coupling_weights(self.controller.active, twist_G)
+        cmd_out, diag = self.controller.step(
+            MeasuredJoints(theta, theta_dot), Target(twist_G, self.goal, weights), self.dt_s
+        )
         s = self.stats
-        s.qp_status = out.status
-        s.qp_iterations = out.iterations
-        s.configuration = out.configuration
-        s.transition_progress = out.transition_progress
-        s.remainder_norm = float(np.linalg.norm(out.remainder))
+        if diag.status != "solved" and s.qp_status == "solved":
+            log.warning(
+                "QP %s at theta=%s theta_dot=%s", diag.status, theta.tolist(), theta_dot.tolist()
+            )
+        s.qp_status = diag.status
+        s.qp_iterations = diag.iterations
+        s.configuration = diag.configuration
+        s.transition_progress = diag.progress
+        s.remainder_norm = float(np.linalg.norm(diag.remainder))
         stamp = time.time()
         cmd = JointCommand(
-            name=list(JOINT_NAMES),
-            position=out.position_rad.tolist(),
-            velocity=out.velocity_rad_s.tolist(),
-            effort=out.effort.tolist(),
+            name=list(cmd_out.names),
+            position=cmd_out.position_rad.tolist(),
+            velocity=cmd_out.velocity_rad_s.tolist(),
+            effort=cmd_out.effort.tolist(),
             stamp=stamp,
         )
-        est = out.object
+        pose = diag.object_pose_G
+        quat = pin.Quaternion(pose.rotation)
         obj = ObjectState(
-            position=est.position_G.tolist(),
-            orientation=est.orientation_xyzw.tolist(),
-            linear=est.twist_G[:3].tolist(),
-            angular=est.twist_G[3:].tolist(),
+            position=pose.translation.tolist(),
+            orientation=[quat.x, quat.y, quat.z, quat.w],
+            linear=diag.twist[:3].tolist(),
+            angular=diag.twist[3:].tolist(),
             source="feedback" if measured is not None else "odometry",
             stamp=stamp,
         )

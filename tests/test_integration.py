@@ -1,0 +1,221 @@
+"""The system: `rollerctl sim` + `rollerctl controller` as real processes over Zenoh (loopback).
+
+The controller runs on its odometry alone; the sim's ground truth (``sim/object``) only
+measures. Each test states the property it checks; tolerances are recorded in the README.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rollerctl.demo import Processes, free_port
+from rollerctl.messages import JointState, ObjectState, Status, Twist
+from rollerctl.transport import (
+    Keys,
+    LatestByKey,
+    MessagePublisher,
+    alive_components,
+    make_config,
+    open_session,
+    subscribe_latest,
+    wait_alive,
+)
+
+pytestmark = pytest.mark.integration
+
+
+class System:
+    """Sim and controller started for one test module, plus a client session."""
+
+    def __init__(self, tmp: Path, mode: str = "VVV") -> None:
+        self.port = free_port()
+        self.keys = Keys(f"test/it{self.port}")
+        self.procs = Processes(self.port, tmp, mode=mode, prefix=self.keys.prefix)
+        self.procs.__enter__()
+        self.session = open_session(make_config(connect=[f"tcp/127.0.0.1:{self.port}"]))
+        wait_alive(self.session, self.keys, ["sim", "controller"], timeout_s=60.0)
+        self.truth, self._s1 = subscribe_latest(self.session, self.keys.sim_object, ObjectState)
+        self.joints, self._s2 = subscribe_latest(self.session, self.keys.state_joints, JointState)
+        self.status = LatestByKey(Status)
+        self._s3 = self.session.declare_subscriber(self.keys.status_all, self.status)
+        self.twist = MessagePublisher(self.session, self.keys.cmd_twist)
+        self.mode = MessagePublisher(self.session, self.keys.cmd_mode)
+        assert self.twist.wait_matching(5.0), "controller does not subscribe cmd/twist"
+        assert self.truth.wait(10.0) is not None, "no sim/object"
+        time.sleep(1.0)
+
+    def controller_status(self) -> Status | None:
+        """The latest status/controller."""
+        entry = self.status.snapshot().get(self.keys.status("controller"))
+        return None if entry is None else entry[0]
+
+    def drive(self, linear, angular, duration_s: float) -> tuple[ObjectState, ObjectState]:
+        """Publish a twist at 50 Hz for ``duration_s``; ground truth before and after."""
+        first = self.truth.get()
+        end = time.monotonic() + duration_s
+        while time.monotonic() < end:
+            self.twist.put(Twist(linear=list(linear), angular=list(angular)))
+            time.sleep(0.02)
+        last = self.truth.get()
+        return first, last
+
+    def close(self) -> None:
+        """Stop everything."""
+        self.session.close()
+        self.procs.__exit__(None, None, None)
+
+
+def _rot(o: ObjectState) -> np.ndarray:
+    x, y, z, w = o.orientation
+    return pin.Quaternion(w, x, y, z).normalized().matrix()
+
+
+def angular_rate(first: ObjectState, last: ObjectState, duration_s: float) -> np.ndarray:
+    """Average angular velocity [rad/s] in G between two ground-truth samples."""
+    return pin.log3(_rot(last) @ _rot(first).T) / duration_s
+
+
+@pytest.fixture(scope="module")
+def vvv(tmp_path_factory) -> Iterator[System]:
+    system = System(tmp_path_factory.mktemp("vvv"))
+    try:
+        yield system
+    finally:
+        system.close()
+
+
+def test_vvv_rz_tracked_with_small_centre_drift(vvv: System) -> None:
+    """VVV R_Z at 0.5 rad/s for 4 s: achieved within 15 %, centre drift < 5 mm."""
+    first, last = vvv.drive((0, 0, 0), (0, 0, 0.5), 4.0)
+    dt = last.stamp - first.stamp
+    w = angular_rate(first, last, dt)
+    drift_mm = 1e3 * np.linalg.norm(np.subtract(last.position, first.position))
+    print(f"VVV R_Z achieved {w[2]:.3f} rad/s (cmd 0.5), drift {drift_mm:.2f} mm")
+    assert abs(w[2] - 0.5) / 0.5 < 0.15
+    assert drift_mm < 5.0
+
+
+def test_watchdog_stops_motion_when_commands_stop(vvv: System) -> None:
+    """No cmd/twist for > 0.2 s: the ball stops turning (zero twist), grasp held."""
+    vvv.drive((0, 0, 0), (0, 0, 0.5), 1.0)
+    time.sleep(0.6)  # watchdog 0.2 s + settling
+    first = vvv.truth.get()
+    time.sleep(1.0)
+    last = vvv.truth.get()
+    w = angular_rate(first, last, last.stamp - first.stamp)
+    assert abs(w[2]) < 0.03
+    status = vvv.controller_status()
+    assert status is not None and status.counters["stale_twist_ticks"] > 0
+
+
+def test_vvv_ty_tracked(vvv: System) -> None:
+    """VVV T_Y at 10 mm/s for 2 s: achieved within 25 %; the ball comes back on −T_Y."""
+    first, last = vvv.drive((0, 0.01, 0), (0, 0, 0), 2.0)
+    vy = (last.position[1] - first.position[1]) / (last.stamp - first.stamp)
+    print(f"VVV T_Y achieved {1e3 * vy:.2f} mm/s (cmd 10)")
+    vvv.drive((0, -0.01, 0), (0, 0, 0), 2.0)
+    assert abs(vy - 0.01) / 0.01 < 0.25
+
+
+def _send_raw(system: System, key: str, payload: bytes) -> None:
+    system.session.put(key, payload)
+
+
+def test_bad_inputs_are_rejected_and_counted_while_the_grasp_holds(vvv: System) -> None:
+    """Malformed JSON, wrong lengths, NaN, absurd magnitudes and unknown modes: counted, held."""
+    before = vvv.truth.get()
+    bad = [
+        (vvv.keys.cmd_twist, b"{not json"),
+        (vvv.keys.cmd_twist, json.dumps({"linear": [0, 0], "angular": [0, 0, 0]}).encode()),
+        (vvv.keys.cmd_twist, b'{"linear":[NaN,0,0],"angular":[0,0,0]}'),
+        (vvv.keys.cmd_twist, json.dumps({"linear": [50, 0, 0], "angular": [0, 0, 0]}).encode()),
+        (vvv.keys.cmd_mode, json.dumps({"mode": "XYZ"}).encode()),
+        (vvv.keys.cmd_mode, b"\xff\xfe"),
+    ]
+    for _ in range(3):
+        for key, payload in bad:
+            _send_raw(vvv, key, payload)
+            time.sleep(0.01)
+    time.sleep(1.5)  # two status periods
+    status = vvv.controller_status()
+    assert status is not None
+    rejected = {k: v for k, v in status.counters.items() if k.startswith("rejected_")}
+    assert sum(rejected.values()) >= 3 * len(bad)
+    assert rejected.get("rejected_unknown_mode", 0) >= 3
+    assert rejected.get("rejected_malformed_json", 0) >= 3
+    assert "mode VVV" in status.detail
+    after = vvv.truth.get()
+    assert np.linalg.norm(np.subtract(after.position, before.position)) < 0.002
+    assert vvv.procs.dead() == []
+
+
+def test_sigterm_stops_each_process_with_rollers_stopped(tmp_path: Path) -> None:
+    """SIGTERM: controller and sim exit within 2 s, rollers stopped, tokens gone."""
+    system = System(tmp_path)
+    try:
+        system.drive((0, 0, 0), (0, 0, 0.5), 0.5)
+        ctrl = system.procs.procs["controller"]
+        ctrl.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        ctrl.wait(timeout=2.0)
+        assert time.monotonic() - t0 < 2.0 and ctrl.returncode == 0
+        time.sleep(0.4)  # the sim's 0.1 s command watchdog stops the rollers
+        js = system.joints.get()
+        rollers = [v for n, v in zip(js.name, js.velocity, strict=True) if n.startswith("roller")]
+        assert max(abs(v) for v in rollers) < 0.2
+        assert "controller" not in alive_components(system.session, system.keys, 1.0)
+        sim = system.procs.procs["sim"]
+        sim.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        sim.wait(timeout=2.0)
+        assert time.monotonic() - t0 < 2.0 and sim.returncode == 0
+        assert "sim" not in alive_components(system.session, system.keys, 1.0)
+    finally:
+        system.close()
+
+
+# Each other configuration's pure motions move the ball the right way (ground truth).
+MOTIONS = [
+    ("HHx", "TX", (0.01, 0, 0), (0, 0, 0)),
+    ("HHx", "TZ", (0, 0, 0.01), (0, 0, 0)),
+    ("HHx", "RY", (0, 0, 0), (0, 0.5, 0)),
+    ("PPx", "RX", (0, 0, 0), (0.5, 0, 0)),
+    ("VVx", "TY", (0, 0.01, 0), (0, 0, 0)),
+    ("VVx", "RZ", (0, 0, 0), (0, 0, 0.5)),
+    ("HHH", "TZ", (0, 0, 0.01), (0, 0, 0)),
+]
+
+
+@pytest.mark.parametrize("mode", sorted({m for m, *_ in MOTIONS}))
+def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> None:
+    """In each configuration, every pure motion of Table II moves the ball along it."""
+    system = System(tmp_path, mode=mode)
+    try:
+        for m, axis, lin, ang in MOTIONS:
+            if m != mode:
+                continue
+            duration = 1.0
+            first, last = system.drive(lin, ang, duration)
+            dt = last.stamp - first.stamp
+            k = ("TX", "TY", "TZ", "RX", "RY", "RZ").index(axis)
+            if k < 3:
+                achieved = (last.position[k] - first.position[k]) / dt
+                commanded = lin[k]
+            else:
+                achieved = angular_rate(first, last, dt)[k - 3]
+                commanded = ang[k - 3]
+            print(f"{mode} {axis}: commanded {commanded}, achieved {achieved:.4f}")
+            assert achieved * commanded > 0 and abs(achieved) > 0.3 * abs(commanded)
+            system.drive([-v for v in lin], [-v for v in ang], duration)  # come back
+            assert math.isfinite(achieved)
+    finally:
+        system.close()
