@@ -156,8 +156,11 @@ NOMINAL_RULES: dict[str, NominalRule] = {
     # Ball centre on both pivot axes: contact at mid-roller for every pivot angle.
     "VVx": NominalRule(("z", "p12"), ("gap1", "axial1"), {"y": 0.0}),
     "PPx": NominalRule(("z", "p12"), ("gap1", "axial1"), {"y": 0.0}),
-    # Fig. 5: finger 3's horizontal roller pushes the ball off the X axis, along -Y.
-    "VVH": NominalRule(("y", "z", "p12"), ("gap1", "gap3", "axial1"), {"p3": 5 * _DEG}),
+    # Fig. 5: the ball displaced along +Y, toward finger 3, so that the contacts of fingers 1
+    # and 2 lie off the X axis (the effective radius of the R_X rolling) and their normals
+    # push the ball toward finger 3, which pushes back: on the −Y side every contact would
+    # push the ball out of the hand.
+    "VVH": NominalRule(("z", "p12", "p3"), ("gap1", "gap3", "axial1"), {"y": 0.006}),
     "VVV": NominalRule(("y", "z", "p12", "p3"), ("gap1", "gap3", "axial1", "axial3")),
     # Ball resting on three horizontal rollers, its centre inside the triangle of contacts
     # (4 mm toward finger 3 from the rollers 1-2 line), fingers nearly open: contacts low on

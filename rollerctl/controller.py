@@ -79,7 +79,7 @@ CONTROL_ROLES: dict[str, dict[int, Role]] = {
     "HHx": {1: _D, 2: _D, 3: _O},
     "VVx": {1: _D, 2: _D, 3: _O},
     "PPx": {1: _D, 2: _D, 3: _O},
-    "VVH": {1: _P, 2: _P, 3: _S},
+    "VVH": {1: _P, 2: _P, 3: _P},
     "VVV": {1: _D, 2: _D, 3: _S},
     "HHH": {1: _D, 2: _D, 3: _S},
 }
@@ -87,6 +87,7 @@ if set(CONTROL_ROLES) != set(MODES):  # pragma: no cover - a data error
     raise RuntimeError("CONTROL_ROLES must cover every configuration of Table II")
 
 _AXES = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+_PRESSING = (Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT)  # roles whose proximal preloads
 
 
 @dataclass(frozen=True)
@@ -1115,16 +1116,21 @@ class Controller:
     def _command(
         self, theta: np.ndarray, q_dot: np.ndarray, problem: QPProblem, dt: float
     ) -> Command:
-        # The reference integrates the commanded rates (a finger that must yield gets a
-        # target behind it, not one re-anchored on its measured angle every tick), within a
-        # band of the measurement against wind-up.
-        band = self.settings.reference_band_rad
+        # The reference integrates the commanded rates, so that a finger that must yield
+        # gets a target behind it (re-anchoring on the measured angle every tick would leave
+        # two current-limited fingers pressing against each other, the object held still);
+        # it stays within a band of the measurement (no wind-up).
+        s = self.settings
+        band = s.reference_band_rad
         ref = theta if self._reference is None else self._reference
         ref = np.minimum(np.maximum(ref + q_dot * dt, theta - band), theta + band)
         self._reference = ref
         position = ref.copy()
-        # Used fingers press into the object (proximal_closing is 0 for the others).
-        position[PROXIMAL_IDX] += self.settings.preload_rad * problem.proximal_closing
+        # Fingers in contact press into the object. A joining finger does not: it tracks its
+        # reference exactly, so that it meets the object with its reference on the contact
+        # (a preload while approaching would leave the reference a preload behind it).
+        press = np.array([problem.roles.get(i) in _PRESSING for i in FINGERS], dtype=float)
+        position[PROXIMAL_IDX] += s.preload_rad * problem.proximal_closing * press
         position = np.minimum(np.maximum(position, self.model.lower_rad), self.model.upper_rad)
         return Command(position, q_dot.copy(), self.effort_limits)
 

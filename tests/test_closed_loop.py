@@ -147,12 +147,16 @@ def test_fig5_circuit_leaves_net_rx(model):
                 d = ctl.last_problem.contacts[1].point_G - plant.object_pose_G.translation
                 radii[phase].append(float(np.hypot(d[1], d[2])))
     r1, r2 = np.mean(radii[1]), np.mean(radii[3])
-    assert r1 < r2  # +Δy brought the ball toward the X axis: smaller radius going up
+    # The nominal VVH ball sits on the +Y side of the X axis (toward finger 3): +Δy takes it
+    # further out, so the effective radius is larger going up than coming down.
+    assert r1 > r2 + 1e-3
     assert np.linalg.norm(plant.object_pose_G.translation - start) < 5e-5
     net = pin.log3(plant.object_pose_G.rotation)
     predicted = dz * (1.0 / r1 - 1.0 / r2)
-    # Rolling up at contacts on +Y of the centre turns the ball about −X in G.
-    assert -net[0] == pytest.approx(predicted, rel=0.02)
+    # Rolling up at contacts on −Y of the centre turns the ball about −X in G: the net
+    # R_X is the paper's Δz(1/R1 − 1/R2), sign included, here negative as in the paper.
+    assert predicted < 0.0
+    assert net[0] == pytest.approx(predicted, rel=0.02)
     assert np.linalg.norm(net[1:]) < 1e-6
 
 

@@ -1,0 +1,417 @@
+"""``rollerctl demo``: sim + controller as processes, a scripted manipulation, what it achieved.
+
+Starts ``rollerctl sim`` (listening on a free loopback port) and ``rollerctl controller``
+(connected to it) as separate OS processes, waits for their liveliness tokens, then runs a
+script through every configuration of Table II. The controller runs on its odometry alone;
+the sim's ground truth (``sim/object``) only measures. For each segment the table gives the
+commanded and achieved twist component, the error, the drift of the ball's centre off the
+commanded motion, and whether the grasp held. Plots of commanded vs achieved twist and a
+contact sheet of the hand in each configuration go to ``--out``. Exit status 1 if the grasp
+was lost, 2 if the processes did not come up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.messages import JointState, ModeCommand, ObjectState, Status, Twist
+from rollerctl.transport import (
+    Keys,
+    MessagePublisher,
+    NotAliveError,
+    make_config,
+    open_session,
+    subscribe_latest,
+    wait_alive,
+)
+
+AXIS_NAMES = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One scripted step: a configuration and a constant twist for a duration."""
+
+    mode: str
+    label: str
+    twist_G: tuple[float, float, float, float, float, float]  # [m/s]*3, [rad/s]*3
+    duration_s: float
+    measured: bool = True
+
+
+def _seg(mode: str, label: str, axis: str, value: float, duration_s: float) -> Segment:
+    twist = [0.0] * 6
+    twist[AXIS_NAMES.index(axis)] = value
+    return Segment(mode, label, tuple(twist), duration_s)  # type: ignore[arg-type]
+
+
+V_M_S = 0.01  # [m/s] translation speed of the script
+W_RAD_S = 0.5  # [rad/s] rotation speed of the script
+DY_M = 0.006  # [m] Fig. 5 circuit: Y step
+DZ_M = 0.006  # [m] Fig. 5 circuit: Z step
+
+SCRIPT: tuple[Segment, ...] = (
+    _seg("VVV", "VVV R_Z", "RZ", W_RAD_S, 4.0),
+    _seg("VVV", "VVV T_Y +", "TY", V_M_S, 1.0),
+    _seg("VVV", "VVV T_Y -", "TY", -V_M_S, 1.0),
+    _seg("HHx", "HHx T_X +", "TX", V_M_S, 1.0),
+    _seg("HHx", "HHx T_X -", "TX", -V_M_S, 1.0),
+    _seg("HHx", "HHx T_Z +", "TZ", V_M_S, 1.0),
+    _seg("HHx", "HHx T_Z -", "TZ", -V_M_S, 1.0),
+    _seg("HHx", "HHx R_Y", "RY", W_RAD_S, 2.0),
+    # From H, the synchronised pivots turn toward V: R_X about −X (the pivots' range).
+    _seg("PPx", "PPx R_X", "RX", -W_RAD_S, 1.5),
+    # VVH: the ball off the X axis toward finger 3, then the Fig. 5 circuit.
+    _seg("VVH", "VVH T_Y +", "TY", V_M_S, 0.6),
+    _seg("VVH", "Fig.5 +dy", "TY", V_M_S, DY_M / V_M_S),
+    _seg("VVH", "Fig.5 +dz", "TZ", V_M_S, DZ_M / V_M_S),
+    _seg("VVH", "Fig.5 -dy", "TY", -V_M_S, DY_M / V_M_S),
+    _seg("VVH", "Fig.5 -dz", "TZ", -V_M_S, DZ_M / V_M_S),
+    _seg("HHH", "HHH T_Z +", "TZ", V_M_S, 1.0),
+    _seg("HHH", "HHH T_Z -", "TZ", -V_M_S, 1.0),
+)
+
+
+@dataclass
+class Result:
+    """What one segment achieved, measured on the sim's ground truth."""
+
+    label: str
+    mode: str
+    axis: str
+    commanded: float
+    achieved: float
+    error_pct: float
+    drift_mm: float
+    held: bool
+    samples: int = 0
+    series: dict[str, list[float]] = field(default_factory=dict, repr=False)
+    first: ObjectState | None = field(default=None, repr=False)
+    last: ObjectState | None = field(default=None, repr=False)
+    mean_position_G: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _rotation(obj: ObjectState) -> np.ndarray:
+    x, y, z, w = obj.orientation
+    return pin.Quaternion(w, x, y, z).normalized().matrix()
+
+
+def measure(segment: Segment, samples: list[tuple[float, ObjectState]], start_G) -> Result:
+    """Achieved twist along the commanded axis (ground truth), drift, grasp held."""
+    k = int(np.argmax(np.abs(segment.twist_G)))
+    axis, commanded = AXIS_NAMES[k], segment.twist_G[k]
+    (t0, first), (t1, last) = samples[0], samples[-1]
+    dt = max(t1 - t0, 1e-6)
+    p0, p1 = np.array(first.position), np.array(last.position)
+    if k < 3:
+        velocity = (p1 - p0) / dt
+        achieved = float(velocity[k])
+        off = (p1 - p0).copy()
+        off[k] = 0.0
+        drift = float(np.linalg.norm(off))
+    else:
+        rot = pin.log3(_rotation(last) @ _rotation(first).T) / dt
+        achieved = float(rot[k - 3])
+        drift = float(np.linalg.norm(p1 - p0))
+    error = 100.0 * (achieved - commanded) / commanded
+    held = bool(np.linalg.norm(p1 - np.asarray(start_G)) < 0.03 and p1[2] > 0.05)
+    series = {
+        "t": [t - t0 for t, _ in samples],
+        "achieved": [(o.linear[k] if k < 3 else o.angular[k - 3]) for _, o in samples],
+    }
+    mean = np.mean([o.position for _, o in samples], axis=0)
+    return Result(
+        segment.label,
+        segment.mode,
+        axis,
+        commanded,
+        achieved,
+        error,
+        1e3 * drift,
+        held,
+        len(samples),
+        series,
+        first,
+        last,
+        (float(mean[0]), float(mean[1]), float(mean[2])),
+    )
+
+
+def fig5_summary(results: list[Result], radius_m: float, roller_radius_m: float) -> dict:
+    """The Fig. 5 circuit measured on ground truth: centre return and net R_X vs the paper.
+
+    The effective radius of the R_X rolling on the vertical rollers of fingers 1 and 2 is the
+    distance of their contacts from the X axis through the centre: R·|y_D|/(r + R) for the
+    centre at y_D from the rollers' plane (y = 0), averaged over each T_Z step.
+    """
+    by = {r.label: r for r in results}
+    steps = [by.get(k) for k in ("Fig.5 +dy", "Fig.5 +dz", "Fig.5 -dy", "Fig.5 -dz")]
+    if any(s is None or s.first is None or s.last is None for s in steps):
+        return {}
+    up, down = steps[1], steps[3]
+    r1 = radius_m * abs(up.mean_position_G[1]) / (radius_m + roller_radius_m)
+    r2 = radius_m * abs(down.mean_position_G[1]) / (radius_m + roller_radius_m)
+    dz = float(up.last.position[2] - up.first.position[2])
+    net = pin.log3(_rotation(steps[3].last) @ _rotation(steps[0].first).T)
+    back = np.subtract(steps[3].last.position, steps[0].first.position)
+    return {
+        "R1_mm": 1e3 * r1,
+        "R2_mm": 1e3 * r2,
+        "dz_mm": 1e3 * dz,
+        "net_rx_rad": float(net[0]),
+        "predicted_rx_rad": dz * (1.0 / r1 - 1.0 / r2),
+        "centre_return_mm": float(1e3 * np.linalg.norm(back)),
+    }
+
+
+class Processes:
+    """The sim and controller processes of the demo, stopped with SIGTERM on exit."""
+
+    def __init__(
+        self,
+        port: int,
+        out: Path,
+        speed: float = 1.0,
+        extra: list[str] | None = None,
+        mode: str = "VVV",
+        prefix: str = "rollerctl/demo",
+    ) -> None:
+        self.port = port
+        self.out = out
+        self.procs: dict[str, subprocess.Popen] = {}
+        endpoint = f"tcp/127.0.0.1:{port}"
+        py = [sys.executable, "-m", "rollerctl.cli"]
+        common = ["--mode", mode, "--prefix", prefix]
+        self.commands = {
+            "sim": [*py, "sim", "--listen", endpoint, "--speed", str(speed), *common],
+            "controller": [*py, "controller", "--connect", endpoint, *common, *(extra or [])],
+        }
+
+    def __enter__(self) -> Processes:
+        self.out.mkdir(parents=True, exist_ok=True)
+        for name, cmd in self.commands.items():
+            log = open(self.out / f"{name}.log", "w")
+            self.procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+            if name == "sim":
+                time.sleep(0.5)  # the controller connects to the sim's listener
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+        for name, proc in self.procs.items():
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                print(f"  {name} did not stop on SIGTERM in 5 s: killed", file=sys.stderr)
+                proc.kill()
+
+    def dead(self) -> list[str]:
+        """Processes that exited."""
+        return [n for n, p in self.procs.items() if p.poll() is not None]
+
+
+def _progress(text: str) -> None:
+    print(f"  {text}", flush=True)
+
+
+def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]:
+    """Start the processes, run :data:`SCRIPT`, return the results and snapshots."""
+    port = free_port()
+    keys = Keys(args.prefix)
+    extra = ["--rate", str(args.rate)]
+    snapshots: dict[str, tuple[dict[str, float], ObjectState]] = {}
+    with Processes(port, out, args.speed, extra, prefix=args.prefix) as procs:
+        config = make_config(connect=[f"tcp/127.0.0.1:{port}"])
+        with open_session(config) as session:
+            _progress(f"sim and controller starting on tcp/127.0.0.1:{port} ...")
+            try:
+                wait_alive(session, keys, ["sim", "controller"], timeout_s=args.startup_timeout)
+            except NotAliveError as error:
+                raise SystemExit(f"demo: {error}; see {out}/*.log") from error
+            truth, _s1 = subscribe_latest(session, keys.sim_object, ObjectState)
+            joints, _s2 = subscribe_latest(session, keys.state_joints, JointState)
+            status, _s3 = subscribe_latest(session, keys.status("controller"), Status)
+            twist_pub = MessagePublisher(session, keys.cmd_twist)
+            mode_pub = MessagePublisher(session, keys.cmd_mode)
+            twist_pub.wait_matching(5.0)
+            mode_pub.wait_matching(5.0)
+            if truth.wait(10.0) is None:
+                raise SystemExit("demo: no sim/object from the sim")
+            time.sleep(1.0)  # let the controller take over the settled grasp
+            start_G = np.array(truth.get().position)
+            results: list[Result] = []
+            mode = "VVV"
+            for n, seg in enumerate(SCRIPT, 1):
+                if procs.dead():
+                    raise SystemExit(f"demo: {procs.dead()} exited; see {out}/*.log")
+                if seg.mode != mode:
+                    _progress(f"[{n}/{len(SCRIPT)}] configuration {mode} -> {seg.mode}")
+                    _capture(snapshots, mode, joints.get(), truth.get())
+                    mode_pub.put(ModeCommand(mode=seg.mode))
+                    mode = seg.mode
+                    _hold(twist_pub, args.transition_s)
+                _progress(f"[{n}/{len(SCRIPT)}] {seg.label} for {seg.duration_s:.2f} s")
+                samples = _drive(twist_pub, truth, seg)
+                results.append(measure(seg, samples, start_G))
+                _hold(twist_pub, 0.3)
+            _capture(snapshots, mode, joints.get(), truth.get())
+            last_status = status.get()
+    return results, {"snapshots": snapshots, "status": last_status}
+
+
+def _hold(pub: MessagePublisher, duration_s: float) -> None:
+    end = time.monotonic() + duration_s
+    while time.monotonic() < end:
+        pub.put(Twist.zero())
+        time.sleep(0.02)
+
+
+def _drive(pub: MessagePublisher, truth, seg: Segment) -> list[tuple[float, ObjectState]]:
+    samples: list[tuple[float, ObjectState]] = []
+    lin, ang = list(seg.twist_G[:3]), list(seg.twist_G[3:])
+    end = time.monotonic() + seg.duration_s
+    while (now := time.monotonic()) < end:
+        pub.put(Twist(linear=lin, angular=ang))
+        obj = truth.get()
+        if obj is not None:
+            samples.append((now, obj))
+        time.sleep(0.02)
+    obj = truth.get()
+    if obj is not None:
+        samples.append((time.monotonic(), obj))
+    return samples
+
+
+def _capture(snapshots, mode, joints: JointState | None, obj: ObjectState | None) -> None:
+    if joints is not None and obj is not None:
+        snapshots[mode] = (dict(zip(joints.name, joints.position, strict=True)), obj)
+
+
+def render_table(results: list[Result]) -> str:
+    """The demo's table: commanded, achieved, error, drift, held."""
+    head = (
+        f"{'segment':<12} {'axis':<4} {'commanded':>10} {'achieved':>10} "
+        f"{'error':>8} {'drift':>9} {'held':>5}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in results:
+        unit = "m/s" if r.axis.startswith("T") else "rad/s"
+        scale = 1e3 if unit == "m/s" else 1.0
+        u = "mm/s" if unit == "m/s" else "rad/s"
+        lines.append(
+            f"{r.label:<12} {r.axis:<4} {r.commanded * scale:>7.3f}{u[-2:]:>3} "
+            f"{r.achieved * scale:>7.3f}{u[-2:]:>3} {r.error_pct:>7.1f}% {r.drift_mm:>6.2f}mm "
+            f"{'yes' if r.held else 'NO':>5}"
+        )
+    return "\n".join(lines)
+
+
+def write_plots(results: list[Result], snapshots: dict, out: Path) -> list[Path]:
+    """Commanded vs achieved twist per segment, and the contact sheet of configurations."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.image as mpimg
+    import matplotlib.pyplot as plt
+
+    from sim.snapshot import render_png
+
+    written = []
+    n = len(results)
+    cols = 4
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.6 * rows), squeeze=False)
+    for ax, r in zip(axes.ravel(), results, strict=False):
+        ax.plot(r.series["t"], r.series["achieved"], label="achieved (ground truth)")
+        ax.axhline(r.commanded, color="k", ls="--", label="commanded")
+        ax.set_title(f"{r.label} ({r.axis})", fontsize=9)
+        ax.set_xlabel("t [s]", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[n:]:
+        ax.axis("off")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "twist_tracking.png"
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    written.append(path)
+    if snapshots:
+        fig, axes = plt.subplots(2, 3, figsize=(12, 6.4), squeeze=False)
+        for ax, (mode, (q, obj)) in zip(axes.ravel(), snapshots.items(), strict=False):
+            img = out / f"hand_{mode}.png"
+            render_png(q, (obj.position, obj.orientation), img, width=400, height=300)
+            ax.imshow(mpimg.imread(img))
+            ax.set_title(mode)
+        for ax in axes.ravel():
+            ax.axis("off")
+        fig.tight_layout()
+        path = out / "contact_sheet.png"
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the demo; exit 1 if the grasp was lost."""
+    p = argparse.ArgumentParser(prog="rollerctl demo", description=__doc__.split("\n")[0])
+    p.add_argument("--out", default="demo_out", help="output folder (plots, logs, results)")
+    p.add_argument("--prefix", default="rollerctl/demo", help="key prefix of this demo")
+    p.add_argument("--speed", type=float, default=1.0, help="sim speed (1 = real time)")
+    p.add_argument("--rate", type=float, default=500.0, help="controller rate [Hz]")
+    p.add_argument("--transition-s", type=float, default=2.5, help="time for a mode change [s]")
+    p.add_argument("--startup-timeout", type=float, default=60.0, help="[s]")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    print(f"rollerctl demo: {len(SCRIPT)} segments through every configuration of Table II")
+    try:
+        results, extra = run_script(args, out)
+    except SystemExit as error:
+        print(error, file=sys.stderr)
+        return 2
+    print()
+    print(render_table(results))
+    keep = ("label", "mode", "axis", "commanded", "achieved", "error_pct", "drift_mm", "held")
+    rows = [{k: getattr(r, k) for k in keep} for r in results]
+    (out / "results.json").write_text(json.dumps(rows, indent=1))
+    for path in write_plots(results, extra["snapshots"], out):
+        print(f"wrote {path}")
+    from rollerctl.params import HAND, NOMINAL_SPHERE
+
+    fig5 = fig5_summary(results, NOMINAL_SPHERE.radius, HAND.roller_radius)
+    if fig5:
+        print(
+            f"Fig. 5 circuit: R1 {fig5['R1_mm']:.1f} mm, R2 {fig5['R2_mm']:.1f} mm, "
+            f"dz {fig5['dz_mm']:.1f} mm -> net R_X {fig5['net_rx_rad']:+.3f} rad "
+            f"(dz(1/R1 - 1/R2) = {fig5['predicted_rx_rad']:+.3f} rad), "
+            f"centre back within {fig5['centre_return_mm']:.1f} mm"
+        )
+        (out / "fig5.json").write_text(json.dumps(fig5, indent=1))
+    lost = [r.label for r in results if not r.held]
+    if lost:
+        print(f"grasp LOST during: {', '.join(lost)}")
+        return 1
+    print("grasp held through every segment")
+    return 0
