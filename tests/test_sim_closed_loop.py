@@ -1,0 +1,72 @@
+"""Controller and PyBullet in lockstep (sim/lockstep.py): the closed loop in simulation.
+
+The controller sees only the joint states (odometry + contact fit); PyBullet's ground
+truth measures. These are the physics counterparts of the kinematic closed-loop tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.lockstep import Lockstep
+
+V, W = 0.01, 0.5  # [m/s], [rad/s]
+
+
+def _unit(axis: str, value: float) -> np.ndarray:
+    twist = np.zeros(6)
+    twist[("TX", "TY", "TZ", "RX", "RY", "RZ").index(axis)] = value
+    return twist
+
+
+CASES = [
+    ("VVV", "RZ", W, 0.02),
+    ("VVV", "TY", V, 0.03),
+    ("VVx", "RZ", W, 0.02),
+    ("HHx", "TZ", V, 0.03),
+    ("HHx", "RY", W, 0.03),
+    ("PPx", "RX", W, 0.03),
+    ("VVH", "TY", V, 0.05),
+    ("HHH", "TZ", -V, 0.05),
+]
+
+
+@pytest.mark.parametrize(("mode", "axis", "value", "tolerance"), CASES)
+def test_pure_motion_tracked_in_physics(mode: str, axis: str, value: float, tolerance: float):
+    """A pure Table II motion held for 1 s is achieved within the stated relative error."""
+    loop = Lockstep(mode)
+    loop.run(np.zeros(6), 0.2)
+    trace = loop.run(_unit(axis, value), 1.0)
+    k = ("TX", "TY", "TZ", "RX", "RY", "RZ").index(axis)
+    achieved = trace.average_twist()[k]
+    assert achieved == pytest.approx(value, rel=tolerance)
+    assert all(s == "solved" for s in trace.status)
+    # The estimate (joints only) stays on the ground truth.
+    assert np.linalg.norm(trace.estimate_G[-1] - trace.position_G[-1]) < 1e-3
+
+
+def test_vvh_tz_rolls_with_rx_about_the_effective_radius():
+    """VVH T_Z: the ball rolls up the vertical rollers, R_X ≈ T_Z / R_eff (Fig. 5 coupling)."""
+    loop = Lockstep("VVH")
+    loop.run(np.zeros(6), 0.2)
+    start = loop.scene.object_state().position_m
+    trace = loop.run(_unit("TZ", V), 0.6)
+    twist = trace.average_twist()
+    assert twist[2] == pytest.approx(V, rel=0.1)
+    # Contacts of fingers 1 and 2 at R·|y|/(r + R) from the X axis through the centre.
+    r_eff = 0.030 * abs(start[1]) / 0.0425
+    assert abs(twist[3]) == pytest.approx(V / r_eff, rel=0.15)
+    assert np.linalg.norm(trace.estimate_G[-1] - trace.position_G[-1]) < 1e-3
+
+
+def test_transition_vvv_to_hhx_keeps_the_ball():
+    """VVV → HHx in physics: finger 3 leaves, pivots turn 90°, the ball stays put and held."""
+    loop = Lockstep("VVV")
+    loop.run(np.zeros(6), 0.2)
+    start = np.array(loop.scene.object_state().position_m)
+    trace = loop.run(np.zeros(6), 2.5, mode="HHx")
+    assert loop.controller.active == "HHx"
+    assert np.linalg.norm(trace.position_G[-1] - start) < 1e-3
+    after = loop.run(_unit("TZ", V), 0.5)
+    assert after.average_twist()[2] == pytest.approx(V, rel=0.05)
