@@ -25,7 +25,6 @@ from rollerctl.messages import MODES  # the wire protocol's list: one source
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel, index_of
 from rollerctl.params import FINGERS, NOMINAL_SPHERE, joint_name
 
-
 #: Pivot angle [rad] of an H roller per finger (finger 2's range is [-90°, 0°]).
 H_PIVOT_RAD: dict[int, float] = {1: math.pi / 2, 2: -math.pi / 2, 3: math.pi / 2}
 #: Pivot angle of the P fingers in their nominal (mid-transition) grasp.
