@@ -219,3 +219,28 @@ def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> 
             assert math.isfinite(achieved)
     finally:
         system.close()
+
+
+def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> None:
+    """`rollerctl demo`: every segment within 15 % of its command, grasp held, outputs."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "demo"
+    proc = subprocess.run(
+        [sys.executable, "-m", "rollerctl.cli", "demo", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = json.loads((out / "results.json").read_text())
+    assert {r["mode"] for r in rows} == {"VVV", "HHx", "PPx", "VVH", "HHH"}
+    for r in rows:
+        assert r["held"], r
+        assert abs(r["error_pct"]) < 15.0, r
+    fig5 = json.loads((out / "fig5.json").read_text())
+    assert fig5["centre_return_mm"] < 2.0
+    assert fig5["net_rx_rad"] == pytest.approx(fig5["predicted_rx_rad"], rel=0.25)
+    for name in ("twist_tracking.png", "contact_sheet.png"):
+        assert (out / name).stat().st_size > 10_000
