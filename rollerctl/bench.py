@@ -2,11 +2,13 @@
 
 Representative states: for every configuration, the controller drives a kinematic plant
 (:class:`rollerctl.odometry.KinematicPlant`) through one of its Table II motions. In each
-tick, on the same state, three paths are timed one after the other: the controller's tick
-(odometry, kinematics, contacts, QP assembly, the warm-started proxsuite solve, the
-command), the naive path ``build_problem`` + ``qpsolvers.solve_qp`` (a new solver each
-tick), and pink's ``solve_ik`` with three frame tasks (the roller frames) on the same URDF
-with the proxqp solver, the peer reference. ``solver_us`` is proxsuite's own solve time.
+tick, on the same measured joint state, three paths are timed one after the other: the
+controller's tick (odometry, contact fit, kinematics, contacts, QP assembly, the
+warm-started proxsuite solve, the command); the same tick with only the solve replaced by
+``qpsolvers.solve_qp`` (:class:`rollerctl.controller.ReferenceController`, a second
+controller fed the same measurements, so that its estimate is the same); and pink's
+``solve_ik`` with three frame tasks (the roller frames) on the same URDF with the proxqp
+solver, the peer reference. ``solver_us`` is proxsuite's own solve time.
 """
 
 from __future__ import annotations
@@ -24,11 +26,9 @@ from rollerctl.configurations import MODES, nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.controller import (
     Controller,
-    ControllerState,
     JointState,
+    ReferenceController,
     Target,
-    build_problem,
-    solve_reference,
 )
 from rollerctl.exceptions import MissingOptionalDependency
 from rollerctl.grasp import ContactType
@@ -86,15 +86,24 @@ def run(model: HandModel, ticks_per_mode: int, with_pink: bool = True) -> dict[s
     """Closed loop per configuration; each tick timed on the three paths, interleaved.
 
     The paths run on the same state in the same tick, so that they see the same cache
-    conditions: the controller's tick (odometry, kinematics, contacts, assembly,
-    warm-started solve, command), the same state through ``build_problem`` +
-    ``qpsolvers.solve_qp``, and pink's ``solve_ik`` on the same joint angles.
+    conditions: the controller's tick (odometry, contact fit, kinematics, contacts,
+    assembly, warm-started solve, command), the same tick through ``qpsolvers.solve_qp``
+    (a second controller fed the same measurements), and pink's ``solve_ik`` on the same
+    joint angles. ``pose_gap_m`` records the largest distance between the two controllers'
+    object estimates (they must agree: the baseline times the same tick).
     """
-    out: dict[str, list[float]] = {"tick": [], "solver": [], "qpsolvers": [], "pink": []}
+    out: dict[str, list[float]] = {
+        "tick": [],
+        "solver": [],
+        "qpsolvers": [],
+        "pink": [],
+        "pose_gap_m": [],
+    }
     pink_parts = _pink_setup(model) if with_pink else None
     for mode in MODES:
         g = nominal_grasp(mode, NOMINAL_SPHERE.radius, model)
         ctl = Controller(model, mode)
+        base = ReferenceController(model, mode)
         plant = KinematicPlant(
             model, Sphere(NOMINAL_SPHERE.radius), g.q, pin.SE3(np.eye(3), g.object_position_G)
         )
@@ -103,11 +112,10 @@ def run(model: HandModel, ticks_per_mode: int, with_pink: bool = True) -> dict[s
         q_dot = np.zeros(9)
         for k in range(ticks_per_mode + 20):
             js = JointState(plant.theta_rad.copy(), q_dot)
-            state = ControllerState(js.position_rad, pin.SE3(ctl.object_pose_G), mode)
             t0 = time.perf_counter()
             cmd, diag = ctl.step(js, target, DT)
             t1 = time.perf_counter()
-            solve_reference(build_problem(model, state, target, DT))
+            base.step(js, target, DT)
             t2 = time.perf_counter()
             if pink_parts is not None:
                 _pink_tick(*pink_parts, model.to_pinocchio(js.position_rad))
@@ -116,6 +124,8 @@ def run(model: HandModel, ticks_per_mode: int, with_pink: bool = True) -> dict[s
                 out["tick"].append((t1 - t0) * 1e6)
                 out["solver"].append(diag.solve_time_us)
                 out["qpsolvers"].append((t2 - t1) * 1e6)
+                gap = ctl.object_pose_G.translation - base.object_pose_G.translation
+                out["pose_gap_m"].append(float(np.abs(gap).max()))
                 if pink_parts is not None:
                     out["pink"].append((t3 - t2) * 1e6)
             q_dot = cmd.velocity_rad_s

@@ -815,8 +815,15 @@ def build_problem(
     )
 
 
-def solve_reference(problem: QPProblem, solver: str = "proxqp") -> np.ndarray:
+def solve_reference(
+    problem: QPProblem, solver: str = "proxqp", eps_abs: float = 1e-9
+) -> np.ndarray:
     """Solve a problem through ``qpsolvers.solve_qp`` (the reference path, not the hot path).
+
+    Args:
+        problem: the tick's QP.
+        solver: any solver qpsolvers has installed.
+        eps_abs: absolute tolerance of the solver.
 
     Raises:
         SolverError: the solver found no solution.
@@ -831,7 +838,7 @@ def solve_reference(problem: QPProblem, solver: str = "proxqp") -> np.ndarray:
         lb=problem.lb,
         ub=problem.ub,
         solver=solver,
-        eps_abs=1e-9,
+        eps_abs=eps_abs,
         eps_rel=0.0,
     )
     if x is None or not np.all(np.isfinite(x)):
@@ -1169,3 +1176,25 @@ class Controller:
             object_pose_G=self.odometry.pose_G,
         )
         return cmd, diag
+
+
+class ReferenceController(Controller):
+    """The same tick as :class:`Controller`, solved by ``qpsolvers.solve_qp`` each tick.
+
+    Odometry, contact fit, kinematics, contacts, QP assembly and command are inherited; only
+    the warm-started proxsuite workspace is replaced by the naive path (a new solver built
+    from the dense matrices every tick, at the controller's tolerance). It is the benchmark's
+    baseline and a test oracle; it reports no solver time or iterations.
+    """
+
+    def __init__(self, *args, solver: str = "proxqp", **kwargs) -> None:
+        """Same arguments as :class:`Controller`, plus the qpsolvers ``solver`` name."""
+        super().__init__(*args, **kwargs)
+        self.solver = solver
+
+    def _solve(self, problem: QPProblem) -> tuple[np.ndarray | None, str, int, float]:
+        try:
+            x = solve_reference(problem, self.solver, eps_abs=self.settings.eps_abs)
+        except SolverError as exc:
+            return None, f"qpsolvers: {exc}", 0, 0.0
+        return x, "solved", 0, 0.0
