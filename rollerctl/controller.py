@@ -460,6 +460,7 @@ class _Layout:
     roles: dict[int, Role]
     in_transition: bool
     contact_fingers: tuple[int, ...]  # fingers whose contact is computed
+    contact_index: np.ndarray  # their rows in roller_kinematics (finger − 1)
     contact_rows: np.ndarray  # indices into the stacked (K·5) contact rows → hard rows
     drive_rows: np.ndarray  # indices into the stacked contact rows: odometry primary rows
     support_rows: np.ndarray  # support fingers' linear rows (odometry secondary rows)
@@ -587,6 +588,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         roles=roles,
         in_transition=in_transition,
         contact_fingers=fingers,
+        contact_index=ints([i - 1 for i in fingers]),
         contact_rows=ints(contact_rows),
         drive_rows=ints(drive_rows),
         support_rows=ints(support_rows),
@@ -636,6 +638,23 @@ def _sphere_contacts(
     return point, normal, rho - r - radius_m, axial, np.abs(axial) <= half
 
 
+def roller_kinematics(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres (3×3), Z axes (3×3) and Jacobians (3×6×9) of the roller frames C_1..C_3 in G.
+
+    Read from the data of the last ``model.update``: computed once per tick and shared by
+    the contact fit and the QP assembly.
+    """
+    centres = np.empty((3, 3))
+    axes = np.empty((3, 3))
+    jac = np.empty((3, 6, N_Q))
+    for k, i in enumerate(FINGERS):
+        placement = model.roller_placement(i)
+        centres[k] = placement.translation
+        axes[k] = placement.rotation[:, 2]
+        jac[k] = model.roller_jacobian(i)
+    return centres, axes, jac
+
+
 def build_problem(
     model: HandModel,
     state: ControllerState,
@@ -643,6 +662,7 @@ def build_problem(
     dt: float,
     settings: ControllerSettings = DEFAULT_SETTINGS,
     update: bool = True,
+    kinematics: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> QPProblem:
     """Assemble one tick's QP (the model is updated at ``state.theta_rad`` unless told not to).
 
@@ -657,6 +677,7 @@ def build_problem(
         dt: tick period [s].
         settings: weights and gains.
         update: recompute the kinematics (False when the caller already did at this θ).
+        kinematics: :func:`roller_kinematics` at this θ (implies ``update=False``).
 
     Raises:
         UnknownConfiguration: the target names no configuration.
@@ -665,8 +686,10 @@ def build_problem(
     s = settings
     theta = state.theta_rad
     lay = _layout(state.active, target.configuration, s)
-    if update:
-        model.update(theta)
+    if kinematics is None:
+        if update:
+            model.update(theta)
+        kinematics = roller_kinematics(model)
     pose = state.object_pose_G
     centre = pose.translation
     hp = model.params
@@ -693,10 +716,11 @@ def build_problem(
 
     contacts_out: dict[int, Contact] | tuple = {}
     if n_c:
-        places = [model.roller_placement(i) for i in fingers]
-        c = np.array([pl.translation for pl in places])
-        axis = np.array([pl.rotation[:, 2] for pl in places])
-        jac = np.array([model.roller_jacobian(i) for i in fingers])  # (K, 6, 9)
+        sel = lay.contact_index
+        if n_c == 3:
+            c, axis, jac = kinematics  # (K, 3), (K, 3), (K, 6, 9)
+        else:
+            c, axis, jac = kinematics[0][sel], kinematics[1][sel], kinematics[2][sel]
         if isinstance(state.shape, Sphere):
             point, normal, gap, axial, side = _sphere_contacts(
                 state.shape.radius_m, centre, c, axis, hp.roller_radius, 0.5 * hp.roller_length
@@ -708,7 +732,7 @@ def build_problem(
         if not side.all():  # off the roller's end (or another shape): the exact method
             cs = [
                 state.shape.contact_with_roller(
-                    pose, places[k], hp.roller_radius, hp.roller_length, i
+                    pose, model.roller_placement(i), hp.roller_radius, hp.roller_length, i
                 )
                 for k, i in enumerate(fingers)
             ]
@@ -851,6 +875,13 @@ def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[
     q = x[:N_Q]
     on = (((q - problem.lb[:N_Q]) < tol) | ((problem.ub[:N_Q] - q) < tol)) & problem.free
     return [JOINT_NAMES[j] for j in np.flatnonzero(on)] if on.any() else []
+
+
+#: Rows of :func:`roller_kinematics` per tuple of fingers.
+_FINGER_ROWS = {
+    fs: np.array([i - 1 for i in fs])
+    for fs in ((1,), (2,), (3,), (1, 2), (1, 3), (2, 3), (1, 2, 3))
+}
 
 
 class Controller:
@@ -1035,12 +1066,15 @@ class Controller:
             self.goal = target.configuration
             self._span_rad = 0.0
             self._span_m = 0.0
-        updated = self._fit_contacts(theta)
+        # Kinematics once per tick, shared by the contact fit and the QP assembly.
+        self.model.update(theta)
+        kinematics = roller_kinematics(self.model)
+        self._fit_contacts(theta, kinematics)
         state = ControllerState(theta, self.odometry.pose_G, self.active, self.shape)
         goal_target = Target(target.twist, self.goal, target.weights)
         try:
             problem = build_problem(
-                self.model, state, goal_target, dt, self.settings, update=not updated
+                self.model, state, goal_target, dt, self.settings, kinematics=kinematics
             )
         except ContactError as exc:
             return self._safe(theta, f"contact: {exc}", 0, 0.0, target)
@@ -1082,27 +1116,44 @@ class Controller:
         roles = problem.roles if problem is not None else CONTROL_ROLES[self.active]
         return tuple(i for i, r in roles.items() if r not in (Role.OPEN, Role.APPROACH))
 
-    def _fit_contacts(self, theta: np.ndarray) -> bool:
-        """Move the estimated centre to fit the measured contacts; True if the model was updated.
+    def _fit_contacts(
+        self, theta: np.ndarray, kinematics: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> None:
+        """Move the estimated centre to fit the measured contacts (model updated at ``theta``).
 
         The joints measure the object's centre along the contact normals; odometry alone
         does not see the compliance of a squeezed contact and drifts. See
-        :mod:`rollerctl.estimation`.
+        :mod:`rollerctl.estimation`; a sphere on the rollers' sides takes the vectorised
+        fit on this tick's roller placements, anything else the exact contact method.
         """
         gain = self.settings.contact_fit_gain
         fingers = self.contact_fingers()
         if gain <= 0.0 or not fingers:
-            return False
-        from rollerctl.estimation import fit_centre_to_contacts
+            return
+        from rollerctl.estimation import fit_centre_to_contacts, fit_sphere_centre
 
         try:
+            if isinstance(self.shape, Sphere):
+                sel = _FINGER_ROWS[fingers]
+                hp = self.model.params
+                fit = fit_sphere_centre(
+                    self.shape.radius_m,
+                    self.odometry.pose_G.translation,
+                    kinematics[0][sel],
+                    kinematics[1][sel],
+                    hp.roller_radius,
+                    hp.roller_length,
+                )
+                if fit is not None:
+                    self.odometry.correct_position(fit[0], gain)
+                    return
+            self.model.update(theta)
             pose, _ = fit_centre_to_contacts(
                 self.model, theta, self.shape, self.odometry.pose_G, fingers
             )
         except ContactError:
-            return True
+            return
         self.odometry.correct(pose, gain)
-        return True
 
     def _progress(self, problem: QPProblem) -> tuple[float, bool]:
         if self.active == self.goal:

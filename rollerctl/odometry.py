@@ -92,6 +92,12 @@ class Odometry:
         r = pin.exp3(gain * delta) @ self.pose_G.rotation
         self.pose_G = pin.SE3(r, p)
 
+    def correct_position(self, measured_position_G: np.ndarray, gain: float) -> None:
+        """:meth:`correct` toward a measurement of the centre only (orientation kept)."""
+        gain = min(max(float(gain), 0.0), 1.0)
+        t = self.pose_G.translation
+        self.pose_G = pin.SE3(self.pose_G.rotation, t + gain * (measured_position_G - t))
+
 
 def integrate_pose(pose_G: pin.SE3, twist: np.ndarray, dt: float) -> pin.SE3:
     """Pose after ``dt`` under a twist (v of the centre, ω) expressed in G."""
