@@ -261,6 +261,28 @@ def _clamp(value: float, lo: float, hi: float) -> float:
     return lo if value < lo else hi if value > hi else value
 
 
+_LIMITS: dict[int, tuple[HandModel, np.ndarray, np.ndarray]] = {}
+
+
+def _bounds_into(model: HandModel, theta: np.ndarray, dt: float) -> np.ndarray:
+    """:func:`_bounds` as one (2, 15) array: rows lb, ub of x = (θ̇, ν) (ν: ±NU_BOUND)."""
+    cached = _LIMITS.get(id(model))
+    if cached is None or cached[0] is not model:
+        limits = np.stack((model.lower_rad, model.upper_rad))
+        template = np.empty((2, N_X))
+        template[0, N_Q:] = -NU_BOUND
+        template[1, N_Q:] = NU_BOUND
+        cached = _LIMITS[id(model)] = (model, limits, template)
+    _, limits, template = cached
+    out = template.copy()
+    q = out[:, :N_Q]
+    v = model.velocity_limit_rad_s
+    np.subtract(limits, theta, out=q)
+    q /= dt
+    np.minimum(np.maximum(q, -v, out=q), v, out=q)
+    return out
+
+
 def _bounds(model: HandModel, theta: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Box on θ̇: position limits over the tick within the velocity limits (rollers: ±v)."""
     v = model.velocity_limit_rad_s
@@ -480,6 +502,18 @@ class _Layout:
     still: np.ndarray  # joints of used fingers the configuration does not move (penalised)
     labels: list[str]
     free: np.ndarray  # (9,) bool: joints without a fixed-rate row
+    # Constant parts of the problem, precomputed for the hot path:
+    h_base: np.ndarray  # (15, 15) regularisation, still joints, default twist weights
+    w_twist: np.ndarray  # (6,) default twist weights
+    rows_template: np.ndarray  # (K, 5, 15): the −v entries of the linear slip rows
+    fixed_hold: np.ndarray  # positions (in the fixed rows) of the pivot holds
+    fixed_hold_joint: np.ndarray
+    fixed_hold_target: np.ndarray
+    fixed_open: np.ndarray  # positions of the opening proximals
+    fixed_open_joint: np.ndarray
+    a_static: np.ndarray  # (F + S, 15): fixed-rate and sync rows
+    closing_slot: np.ndarray  # finger − 1 of each contact finger
+    contact_range: np.ndarray  # arange(K)
 
 
 _LAYOUTS: dict[tuple[str, str, int], tuple[ControllerSettings, _Layout]] = {}
@@ -584,6 +618,20 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
     fixed_rows = np.zeros((len(f_index), N_X))
     fixed_rows[np.arange(len(f_index)), f_index] = 1.0
     ints = lambda v: np.array(v, dtype=int)  # noqa: E731
+    w_twist = np.empty(N_NU)
+    w_twist[:3] = 1.0 / s.length_scale_m**2
+    w_twist[3:] = 1.0
+    h_base = np.zeros((N_X, N_X))
+    h_diag = h_base.reshape(-1)[:: N_X + 1]
+    h_diag[:N_Q] = s.regularisation
+    h_diag[ints(still)] += s.still_weight
+    h_diag[N_Q:] = w_twist
+    rows_template = np.zeros((len(fingers), ROWS_PER_CONTACT, N_X))
+    rows_template[:, _EYE_ROWS, _EYE_COLS] = -1.0  # − v
+    kinds = np.array(f_kind, dtype=int)
+    hold = np.flatnonzero(kinds == 1)
+    opening = np.flatnonzero(kinds == 2)
+    sync_rows = np.array(sync).reshape(-1, N_X)
     layout = _Layout(
         roles=roles,
         in_transition=in_transition,
@@ -599,7 +647,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         fixed_kind=ints(f_kind),
         fixed_target=np.array(f_target),
         fixed_rows=fixed_rows,
-        sync_rows=np.array(sync).reshape(-1, N_X),
+        sync_rows=sync_rows,
         drive_pivots=ints(d_piv),
         drive_targets=np.array(d_tgt),
         error_pivots=ints(e_piv),
@@ -608,21 +656,33 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         still=ints(still),
         labels=labels,
         free=~np.isin(np.arange(N_Q), f_index),
+        h_base=h_base,
+        w_twist=w_twist,
+        rows_template=rows_template,
+        fixed_hold=hold,
+        fixed_hold_joint=ints(f_index)[hold],
+        fixed_hold_target=np.array(f_target)[hold],
+        fixed_open=opening,
+        fixed_open_joint=ints(f_index)[opening],
+        a_static=np.concatenate((fixed_rows, sync_rows)),
+        closing_slot=ints([i - 1 for i in fingers]),
+        contact_range=np.arange(len(fingers)),
     )
     _LAYOUTS[key] = (s, layout)
     return layout
 
 
+#: skew(v).reshape(9) = v @ _SKEW_MAP: cross-product matrices of stacked vectors, one matmul.
+_SKEW_MAP = np.zeros((3, 9))
+for _a, _b, _c, _sign in ((0, 1, 2, -1), (0, 2, 1, 1), (1, 0, 2, 1), (1, 2, 0, -1), (2, 0, 1, -1)):
+    _SKEW_MAP[_c, 3 * _a + _b] = _sign
+_SKEW_MAP[0, 7] = 1.0  # (2, 1) entry: v_x
+del _a, _b, _c, _sign
+
+
 def _skew_batch(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices (K×3×3) of K vectors (K×3)."""
-    out = np.zeros((len(v), 3, 3))
-    out[:, 0, 1] = -v[:, 2]
-    out[:, 0, 2] = v[:, 1]
-    out[:, 1, 0] = v[:, 2]
-    out[:, 1, 2] = -v[:, 0]
-    out[:, 2, 0] = -v[:, 1]
-    out[:, 2, 1] = v[:, 0]
-    return out
+    return (v @ _SKEW_MAP).reshape(-1, 3, 3)
 
 
 def _sphere_contacts(
@@ -666,8 +726,9 @@ def build_problem(
 ) -> QPProblem:
     """Assemble one tick's QP (the model is updated at ``state.theta_rad`` unless told not to).
 
-    Vectorised over the contacts, with the tick-independent structure cached per pair of
-    configurations; :func:`build_problem_plain` is the same problem written per contact.
+    Vectorised over the contacts, with the tick-independent structure (and the constant
+    parts of H and A) cached per pair of configurations; :func:`build_problem_plain` is the
+    same problem written per contact.
 
     Args:
         model: the hand model.
@@ -696,30 +757,24 @@ def build_problem(
     fingers = lay.contact_fingers
     n_c = len(fingers)
 
-    H = np.zeros((N_X, N_X))
-    g = np.zeros(N_X)
+    H = lay.h_base.copy()
     diag = H.reshape(-1)[:: N_X + 1]  # a view on H's diagonal
-    w_twist = np.empty(N_NU)
-    w_twist[:3] = 1.0 / s.length_scale_m**2
-    w_twist[3:] = 1.0
+    w_twist = lay.w_twist
     if target.weights is not None:
-        w_twist *= np.asarray(target.weights, dtype=float)
-    diag[:N_Q] = s.regularisation
-    diag[lay.still] += s.still_weight
-    diag[N_Q:] = w_twist
+        w_twist = w_twist * np.asarray(target.weights, dtype=float)
+        diag[N_Q:] = w_twist
+    g = np.zeros(N_X)
     g[N_Q:] = -w_twist * np.asarray(target.twist, dtype=float)
 
-    lb = np.empty(N_X)
-    ub = np.empty(N_X)
-    lb[:N_Q], ub[:N_Q] = _bounds(model, theta, dt)
-    lb[N_Q:], ub[N_Q:] = -NU_BOUND, NU_BOUND
+    bounds = _bounds_into(model, theta, dt)
+    lb, ub = bounds[0], bounds[1]
 
     contacts_out: dict[int, Contact] | tuple = {}
     if n_c:
-        sel = lay.contact_index
         if n_c == 3:
             c, axis, jac = kinematics  # (K, 3), (K, 3), (K, 6, 9)
         else:
+            sel = lay.contact_index
             c, axis, jac = kinematics[0][sel], kinematics[1][sel], kinematics[2][sel]
         if isinstance(state.shape, Sphere):
             point, normal, gap, axial, side = _sphere_contacts(
@@ -746,22 +801,24 @@ def build_problem(
         # Per contact, five rows over x = (θ̇, ν), in G: the linear slip x, y, z
         # (J_p θ̇ − v − ω × d), the spin about the normal and the normal slip.
         jv, jw = jac[:, :3], jac[:, 3:]
-        rows = np.zeros((n_c, ROWS_PER_CONTACT, N_X))
-        # roller material point at the contact: J_v − [e]× J_ω, e = p − C
-        rows[:, :3, :N_Q] = jv - _skew_batch(point - c) @ jw
-        rows[:, _EYE_ROWS, _EYE_COLS] = -1.0  # − v
-        rows[:, :3, N_Q + 3 :] = _skew_batch(point - centre)  # − ω × d = [d]× ω
-        rows[:, 3, :N_Q] = (normal[:, :, None] * jw).sum(axis=1)
+        rows = lay.rows_template.copy()  # holds the − v entries
+        # [e]× for e = p − C (roller material point: J_v − [e]× J_ω) and [d]× for d = p − o
+        # (− ω × d = [d]× ω), both from one matmul
+        skews = (np.concatenate((point - c, point - centre)) @ _SKEW_MAP).reshape(2, n_c, 3, 3)
+        rows[:, :3, :N_Q] = jv - skews[0] @ jw
+        rows[:, :3, N_Q + 3 :] = skews[1]
+        n_row = normal[:, None, :]
+        rows[:, 3, :N_Q] = (n_row @ jw)[:, 0]
         rows[:, 3, N_Q + 3 :] = -normal
-        rows[:, 4] = (normal[:, :, None] * rows[:, :3]).sum(axis=1)
+        rows[:, 4] = (n_row @ rows[:, :3])[:, 0]
         flat = rows.reshape(-1, N_X)
-        a_contact = flat[lay.contact_rows]
         gap_eff = np.maximum(gap, 0.0) + np.minimum(gap + s.compression_m, 0.0)
         gap_rate = np.minimum(
             np.maximum(s.gap_gain / dt * gap_eff, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
         )
-        b_all = np.zeros((n_c, ROWS_PER_CONTACT))
+        b_all = np.empty((n_c, ROWS_PER_CONTACT))
         b_all[:, :3] = gap_rate[:, None] * normal
+        b_all[:, 3] = 0.0
         b_all[:, 4] = gap_rate
         b_contact = b_all.reshape(-1)[lay.contact_rows]
         if len(lay.support_soft):
@@ -779,11 +836,12 @@ def build_problem(
                 g -= wa * rate * soft
             approach_gap = float(np.max(gap[lay.approach]))
         closing = np.zeros(3)
-        closing[np.array(fingers) - 1] = np.where(
-            rows[np.arange(n_c), 4, lay.proximal_of] >= 0.0, 1.0, -1.0
+        closing[lay.closing_slot] = np.where(
+            rows[lay.contact_range, 4, lay.proximal_of] >= 0.0, 1.0, -1.0
         )
         drive = flat[lay.drive_rows]
         support = flat[lay.support_rows]
+        a_contact = flat[lay.contact_rows]
     else:
         a_contact = np.zeros((0, N_X))
         b_contact = np.zeros(0)
@@ -791,16 +849,20 @@ def build_problem(
         closing = np.zeros(3)
         drive = support = np.zeros((0, N_X))
 
-    # Fixed joint rates.
+    # Fixed joint rates: zero, pivot holds, opening proximals; within the box.
     idx = lay.fixed_index
-    kind = lay.fixed_kind
-    th = theta[idx]
-    rate = np.where(kind == 1, (lay.fixed_target - th) / dt, 0.0)
-    open_rate = np.minimum(
-        np.maximum((s.open_proximal_rad - th) / dt, -s.open_rate_rad_s), s.open_rate_rad_s
-    )
-    rate = np.where(kind == 2, open_rate, rate)
-    b_fixed = np.minimum(np.maximum(rate, lb[idx]), ub[idx])
+    rate = np.zeros(len(idx) + len(lay.sync_rows))
+    if len(lay.fixed_hold):
+        rate[lay.fixed_hold] = (lay.fixed_hold_target - theta[lay.fixed_hold_joint]) / dt
+    if len(lay.fixed_open):
+        rate[lay.fixed_open] = np.minimum(
+            np.maximum(
+                (s.open_proximal_rad - theta[lay.fixed_open_joint]) / dt, -s.open_rate_rad_s
+            ),
+            s.open_rate_rad_s,
+        )
+    b_fixed = rate[: len(idx)]
+    np.minimum(np.maximum(b_fixed, lb[idx], out=b_fixed), ub[idx], out=b_fixed)
     # Transition: pivots driven softly at a bounded rate.
     if len(lay.drive_pivots):
         jp_ = lay.drive_pivots
@@ -815,8 +877,8 @@ def build_problem(
         if len(lay.error_pivots)
         else 0.0
     )
-    A = np.concatenate((a_contact, lay.fixed_rows, lay.sync_rows))
-    b = np.concatenate((b_contact, b_fixed, np.zeros(len(lay.sync_rows))))
+    A = np.concatenate((a_contact, lay.a_static))
+    b = np.concatenate((b_contact, rate))
     return QPProblem(
         H=H,
         g=g,
