@@ -16,6 +16,8 @@ service blends it into the odometry every tick (``Controller.correct``).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -61,10 +63,14 @@ def fit_sphere_centre(
     target_gap_m: float = 0.0,
     iterations: int = 2,
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """:func:`fit_centre_to_contacts` for a sphere, vectorised over the rollers (hot path).
+    """:func:`fit_centre_to_contacts` for a sphere on the rollers' sides (the hot path).
 
     The roller placements (K×3 centres and Z axes, from one kinematics update) are inputs,
     so that the caller computes them once per tick and shares them with the QP assembly.
+    The K ≤ 3 contacts are 3-vectors: plain float arithmetic, and the normal equations
+    ``M δ = −Σ wᵢ (gapᵢ − target) nᵢ`` with ``M = Σ wᵢ nᵢ nᵢᵀ`` solved in closed form when
+    every eigenvalue of M exceeds :data:`MIN_OBSERVABILITY` (M − λ_min I positive definite,
+    Sylvester's criterion); otherwise the eigen-decomposition of :func:`_centre_step`.
 
     Returns:
         The fitted centre (3) and the gaps at the start (K), or ``None`` when a contact
@@ -73,31 +79,77 @@ def fit_sphere_centre(
     Raises:
         ContactError: the centre lies on a roller axis.
     """
-    position = np.array(centre_G, dtype=float)
+    px, py, pz = (float(v) for v in centre_G)
     half = 0.5 * roller_length_m
-    gaps0 = np.zeros(len(roller_centres_G))
-    sqrt_w = gaps0
+    rollers = list(zip(roller_centres_G.tolist(), roller_axes_G.tolist(), strict=True))
+    offset = roller_radius_m + sphere_radius_m
+    gaps0: list[float] = [0.0] * len(rollers)
+    weights: list[float] = gaps0
+    lam = MIN_OBSERVABILITY
     for it in range(iterations):
-        rel = position - roller_centres_G
-        axial = (roller_axes_G * rel).sum(axis=1)
-        if np.abs(axial).max() > half:
-            return None
-        radial = rel - axial[:, None] * roller_axes_G
-        rho = np.sqrt((radial * radial).sum(axis=1))
-        if rho.min() < 1e-12:
-            raise ContactError("object centre on a roller axis")
-        gaps_all = rho - roller_radius_m - sphere_radius_m
+        normals: list[tuple[float, float, float]] = []
+        gaps: list[float] = []
+        for (cx, cy, cz), (ax, ay, az) in rollers:
+            rx, ry, rz = px - cx, py - cy, pz - cz
+            axial = ax * rx + ay * ry + az * rz
+            if abs(axial) > half:
+                return None
+            rx, ry, rz = rx - axial * ax, ry - axial * ay, rz - axial * az
+            rho = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if rho < 1e-12:
+                raise ContactError("object centre on a roller axis")
+            normals.append((rx / rho, ry / rho, rz / rho))
+            gaps.append(rho - offset)
         if it == 0:
-            gaps0 = gaps_all
-            weights = np.clip(1.0 - gaps_all / CLEAR_M, 0.0, 1.0)
-            if not weights.any():
+            gaps0 = gaps
+            # A finger clear of the object does not measure its centre: each contact counts
+            # with a weight falling from 1 (touching or compressed) to 0 at CLEAR_M.
+            weights = [min(max(1.0 - gap / CLEAR_M, 0.0), 1.0) for gap in gaps]
+            if not any(weights):
                 break
-            sqrt_w = np.sqrt(weights)
-        delta = _centre_step(radial / rho[:, None], gaps_all, sqrt_w, target_gap_m)
-        position = position + delta
-        if float(np.sqrt(delta @ delta)) < 1e-9:
+        m00 = m01 = m02 = m11 = m12 = m22 = v0 = v1 = v2 = 0.0
+        for (nx, ny, nz), gap, w in zip(normals, gaps, weights, strict=True):
+            m00 += w * nx * nx
+            m01 += w * nx * ny
+            m02 += w * nx * nz
+            m11 += w * ny * ny
+            m12 += w * ny * nz
+            m22 += w * nz * nz
+            e = w * (gap - target_gap_m)
+            v0 += e * nx
+            v1 += e * ny
+            v2 += e * nz
+        a00, a11, a22 = m00 - lam, m11 - lam, m22 - lam
+        minor2 = a00 * a11 - m01 * m01
+        c0 = a11 * a22 - m12 * m12
+        c1 = m02 * m12 - m01 * a22
+        c2 = m01 * m12 - a11 * m02
+        if a00 > 0.0 and minor2 > 0.0 and a00 * c0 + m01 * c1 + m02 * c2 > 0.0:
+            # every direction observed: δ = −M⁻¹ v by the adjugate
+            k00 = m11 * m22 - m12 * m12
+            k01 = m02 * m12 - m01 * m22
+            k02 = m01 * m12 - m11 * m02
+            k11 = m00 * m22 - m02 * m02
+            k12 = m01 * m02 - m00 * m12
+            k22 = m00 * m11 - m01 * m01
+            det = m00 * k00 + m01 * k01 + m02 * k02
+            dx = -(k00 * v0 + k01 * v1 + k02 * v2) / det
+            dy = -(k01 * v0 + k11 * v1 + k12 * v2) / det
+            dz = -(k02 * v0 + k12 * v1 + k22 * v2) / det
+            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if norm > MAX_STEP_M:
+                scale = MAX_STEP_M / norm
+                dx, dy, dz = dx * scale, dy * scale, dz * scale
+        else:
+            delta = _centre_step(
+                np.array(normals), np.array(gaps), np.sqrt(np.array(weights)), target_gap_m
+            )
+            dx, dy, dz = (float(v) for v in delta)
+            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        px, py, pz = px + dx, py + dy, pz + dz
+        if norm < 1e-9:
             break
-    return position, gaps0
+    return np.array((px, py, pz)), np.array(gaps0)
 
 
 def fit_centre_to_contacts(

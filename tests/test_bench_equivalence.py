@@ -1,0 +1,51 @@
+"""The hot path's shortcuts compute what the readable code does (speed without new behaviour)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rollerctl.configurations import MODES, nominal_grasp
+from rollerctl.contact import Sphere
+from rollerctl.controller import CONTROL_ROLES, Role, roller_kinematics
+from rollerctl.estimation import fit_centre_to_contacts, fit_sphere_centre
+from rollerctl.model import HandModel
+from rollerctl.params import NOMINAL_SPHERE
+
+
+@pytest.fixture(scope="module")
+def model() -> HandModel:
+    return HandModel()
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_vectorised_fit_equals_the_contact_fit(model: HandModel, mode: str) -> None:
+    """fit_sphere_centre on shared roller placements equals fit_centre_to_contacts."""
+    rng = np.random.default_rng(7)
+    radius = NOMINAL_SPHERE.radius
+    g = nominal_grasp(mode, radius, model)
+    used = tuple(i for i, r in CONTROL_ROLES[mode].items() if r is not Role.OPEN)
+    checked = 0
+    for fingers in {used, used[:2], used[:1]}:
+        for _ in range(20):
+            theta = g.q + rng.normal(0, 0.01, 9)
+            pose = pin.SE3(np.eye(3), g.object_position_G + rng.normal(0, 5e-4, 3))
+            model.update(theta)
+            c, axis, _ = roller_kinematics(model)
+            sel = np.array(fingers) - 1
+            fast = fit_sphere_centre(
+                radius,
+                pose.translation,
+                c[sel],
+                axis[sel],
+                model.params.roller_radius,
+                model.params.roller_length,
+            )
+            ref, gaps = fit_centre_to_contacts(model, theta, Sphere(radius), pose, fingers)
+            if fast is None:  # a contact off a roller's side: the exact method is used
+                continue
+            np.testing.assert_allclose(fast[0], ref.translation, rtol=0, atol=1e-13)
+            np.testing.assert_allclose(fast[1], gaps, rtol=0, atol=1e-13)
+            checked += 1
+    assert checked >= 20
