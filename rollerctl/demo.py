@@ -311,17 +311,16 @@ def _capture(snapshots, mode, joints: JointState | None, obj: ObjectState | None
 def render_table(results: list[Result]) -> str:
     """The demo's table: commanded, achieved, error, drift, held."""
     head = (
-        f"{'segment':<12} {'axis':<4} {'commanded':>10} {'achieved':>10} "
+        f"{'segment':<12} {'axis':<4} {'commanded':>12} {'achieved':>12} "
         f"{'error':>8} {'drift':>9} {'held':>5}"
     )
     lines = [head, "-" * len(head)]
     for r in results:
-        unit = "m/s" if r.axis.startswith("T") else "rad/s"
-        scale = 1e3 if unit == "m/s" else 1.0
-        u = "mm/s" if unit == "m/s" else "rad/s"
+        linear = r.axis.startswith("T")
+        scale, unit = (1e3, "mm/s") if linear else (1.0, "rad/s")
         lines.append(
-            f"{r.label:<12} {r.axis:<4} {r.commanded * scale:>7.3f}{u[-2:]:>3} "
-            f"{r.achieved * scale:>7.3f}{u[-2:]:>3} {r.error_pct:>7.1f}% {r.drift_mm:>6.2f}mm "
+            f"{r.label:<12} {r.axis:<4} {r.commanded * scale:>7.2f} {unit:<4} "
+            f"{r.achieved * scale:>7.2f} {unit:<4} {r.error_pct:>7.1f}% {r.drift_mm:>6.2f} mm "
             f"{'yes' if r.held else 'NO':>5}"
         )
     return "\n".join(lines)
