@@ -319,8 +319,8 @@ def render_table(results: list[Result]) -> str:
         linear = r.axis.startswith("T")
         scale, unit = (1e3, "mm/s") if linear else (1.0, "rad/s")
         lines.append(
-            f"{r.label:<12} {r.axis:<4} {r.commanded * scale:>7.2f} {unit:<4} "
-            f"{r.achieved * scale:>7.2f} {unit:<4} {r.error_pct:>7.1f}% {r.drift_mm:>6.2f} mm "
+            f"{r.label:<12} {r.axis:<4} {r.commanded * scale:>7.3f} {unit:<5}"
+            f"{r.achieved * scale:>7.3f} {unit:<5}{r.error_pct:>7.1f}% {r.drift_mm:>6.2f} mm "
             f"{'yes' if r.held else 'NO':>5}"
         )
     return "\n".join(lines)
