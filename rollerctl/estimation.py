@@ -33,6 +33,8 @@ CLEAR_M = 5e-4
 #: contacts and are left to odometry (a tilted V roller's normal has a ~1 % vertical part).
 MIN_OBSERVABILITY = 0.05
 
+Vec3 = tuple[float, float, float]
+
 
 def _centre_step(
     normals: np.ndarray, gaps_all: np.ndarray, sqrt_w: np.ndarray, target_gap_m: float
@@ -51,6 +53,111 @@ def _centre_step(
     if norm > MAX_STEP_M:
         delta *= MAX_STEP_M / norm
     return delta
+
+
+def _solve_sym3(
+    m00: float, m01: float, m02: float, m11: float, m12: float, m22: float, v: Vec3
+) -> Vec3:
+    """M⁻¹ v for a symmetric, invertible 3×3 M, by the adjugate."""
+    k00 = m11 * m22 - m12 * m12
+    k01 = m02 * m12 - m01 * m22
+    k02 = m01 * m12 - m11 * m02
+    k11 = m00 * m22 - m02 * m02
+    k12 = m01 * m02 - m00 * m12
+    k22 = m00 * m11 - m01 * m01
+    det = m00 * k00 + m01 * k01 + m02 * k02
+    v0, v1, v2 = v
+    return (
+        (k00 * v0 + k01 * v1 + k02 * v2) / det,
+        (k01 * v0 + k11 * v1 + k12 * v2) / det,
+        (k02 * v0 + k12 * v1 + k22 * v2) / det,
+    )
+
+
+def _eigvec_sym3(
+    m00: float, m01: float, m02: float, m11: float, m12: float, m22: float, lam: float
+) -> Vec3:
+    """Unit eigenvector of a symmetric 3×3 M for a simple eigenvalue ``lam``.
+
+    The largest cross product of two rows of M − λI (they span the orthogonal complement).
+    """
+    a0 = (m00 - lam, m01, m02)
+    a1 = (m01, m11 - lam, m12)
+    a2 = (m02, m12, m22 - lam)
+    best = (0.0, 0.0, 0.0)
+    best_n = -1.0
+    for x, y in ((a0, a1), (a0, a2), (a1, a2)):
+        c = (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+        n = c[0] * c[0] + c[1] * c[1] + c[2] * c[2]
+        if n > best_n:
+            best, best_n = c, n
+    scale = 1.0 / math.sqrt(best_n)
+    return best[0] * scale, best[1] * scale, best[2] * scale
+
+
+def _observed_step(
+    m00: float,
+    m01: float,
+    m02: float,
+    m11: float,
+    m12: float,
+    m22: float,
+    v0: float,
+    v1: float,
+    v2: float,
+) -> Vec3:
+    """δ = −Σ_seen u uᵀ v / λ over the eigenpairs (λ, u) of M with λ > MIN_OBSERVABILITY.
+
+    The float form of :func:`_centre_step` (M = NᵀN, v = Nᵀ gaps). Every direction seen:
+    δ = −M⁻¹ v (Sylvester's criterion on M − λ_min I). One direction unseen, eigenpair
+    (λ₁, u₁): δ = −((M + (1 − λ₁) u₁u₁ᵀ)⁻¹ v − u₁ (u₁·v)). One seen, (λ₃, u₃):
+    δ = −u₃ (u₃·v) / λ₃. Eigenvalues by the trigonometric method; each one used is
+    well conditioned there (simple, and separated from the threshold's other side).
+    """
+    lim = MIN_OBSERVABILITY
+    v = (v0, v1, v2)
+    a00, a11, a22 = m00 - lim, m11 - lim, m22 - lim
+    c0 = a11 * a22 - m12 * m12
+    c1 = m02 * m12 - m01 * a22
+    c2 = m01 * m12 - a11 * m02
+    if a00 > 0.0 and a00 * a11 - m01 * m01 > 0.0 and a00 * c0 + m01 * c1 + m02 * c2 > 0.0:
+        d = _solve_sym3(m00, m01, m02, m11, m12, m22, v)
+        return -d[0], -d[1], -d[2]
+    q = (m00 + m11 + m22) / 3.0
+    b00, b11, b22 = m00 - q, m11 - q, m22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (m01 * m01 + m02 * m02 + m12 * m12)
+    if p2 <= 1e-30:  # M = q I: nothing seen (q ≤ lim, or Sylvester would have passed)
+        return 0.0, 0.0, 0.0
+    p = math.sqrt(p2 / 6.0)
+    det_b = (
+        b00 * (b11 * b22 - m12 * m12)
+        - m01 * (m01 * b22 - m12 * m02)
+        + m02 * (m01 * m12 - b11 * m02)
+    )
+    r = min(max(0.5 * det_b / (p * p * p), -1.0), 1.0)
+    phi = math.acos(r) / 3.0
+    lam3 = q + 2.0 * p * math.cos(phi)
+    lam1 = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    lam2 = 3.0 * q - lam1 - lam3
+    if lam3 <= lim:
+        return 0.0, 0.0, 0.0
+    if lam2 <= lim:  # one direction seen
+        u = _eigvec_sym3(m00, m01, m02, m11, m12, m22, lam3)
+        k = -(u[0] * v0 + u[1] * v1 + u[2] * v2) / lam3
+        return k * u[0], k * u[1], k * u[2]
+    u = _eigvec_sym3(m00, m01, m02, m11, m12, m22, lam1)
+    s = 1.0 - lam1
+    y = _solve_sym3(
+        m00 + s * u[0] * u[0],
+        m01 + s * u[0] * u[1],
+        m02 + s * u[0] * u[2],
+        m11 + s * u[1] * u[1],
+        m12 + s * u[1] * u[2],
+        m22 + s * u[2] * u[2],
+        v,
+    )
+    k = u[0] * v0 + u[1] * v1 + u[2] * v2
+    return -(y[0] - k * u[0]), -(y[1] - k * u[1]), -(y[2] - k * u[2])
 
 
 def fit_sphere_centre(
@@ -85,7 +192,6 @@ def fit_sphere_centre(
     offset = roller_radius_m + sphere_radius_m
     gaps0: list[float] = [0.0] * len(rollers)
     weights: list[float] = gaps0
-    lam = MIN_OBSERVABILITY
     for it in range(iterations):
         normals: list[tuple[float, float, float]] = []
         gaps: list[float] = []
@@ -119,33 +225,11 @@ def fit_sphere_centre(
             v0 += e * nx
             v1 += e * ny
             v2 += e * nz
-        a00, a11, a22 = m00 - lam, m11 - lam, m22 - lam
-        minor2 = a00 * a11 - m01 * m01
-        c0 = a11 * a22 - m12 * m12
-        c1 = m02 * m12 - m01 * a22
-        c2 = m01 * m12 - a11 * m02
-        if a00 > 0.0 and minor2 > 0.0 and a00 * c0 + m01 * c1 + m02 * c2 > 0.0:
-            # every direction observed: δ = −M⁻¹ v by the adjugate
-            k00 = m11 * m22 - m12 * m12
-            k01 = m02 * m12 - m01 * m22
-            k02 = m01 * m12 - m11 * m02
-            k11 = m00 * m22 - m02 * m02
-            k12 = m01 * m02 - m00 * m12
-            k22 = m00 * m11 - m01 * m01
-            det = m00 * k00 + m01 * k01 + m02 * k02
-            dx = -(k00 * v0 + k01 * v1 + k02 * v2) / det
-            dy = -(k01 * v0 + k11 * v1 + k12 * v2) / det
-            dz = -(k02 * v0 + k12 * v1 + k22 * v2) / det
-            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if norm > MAX_STEP_M:
-                scale = MAX_STEP_M / norm
-                dx, dy, dz = dx * scale, dy * scale, dz * scale
-        else:
-            delta = _centre_step(
-                np.array(normals), np.array(gaps), np.sqrt(np.array(weights)), target_gap_m
-            )
-            dx, dy, dz = (float(v) for v in delta)
-            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx, dy, dz = _observed_step(m00, m01, m02, m11, m12, m22, v0, v1, v2)
+        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if norm > MAX_STEP_M:
+            scale = MAX_STEP_M / norm
+            dx, dy, dz = dx * scale, dy * scale, dz * scale
         px, py, pz = px + dx, py + dy, pz + dz
         if norm < 1e-9:
             break
