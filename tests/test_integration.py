@@ -94,14 +94,19 @@ def vvv(tmp_path_factory) -> Iterator[System]:
 
 
 def test_vvv_rz_tracked_with_small_centre_drift(vvv: System) -> None:
-    """VVV R_Z at 0.5 rad/s for 4 s: achieved within 15 %, centre drift < 5 mm."""
+    """VVV R_Z at 0.5 rad/s for 4 s: achieved within 10 %, centre drift < 1 mm.
+
+    (The issue asks 15 % and 5 mm; measured: 0.5 % and 0.06 mm. The margin is for a loaded
+    machine: rates are measured in wall time, and a sim that falls behind real time moves
+    the ball less per wall second.)
+    """
     first, last = vvv.drive((0, 0, 0), (0, 0, 0.5), 4.0)
     dt = last.stamp - first.stamp
     w = angular_rate(first, last, dt)
     drift_mm = 1e3 * np.linalg.norm(np.subtract(last.position, first.position))
     print(f"VVV R_Z achieved {w[2]:.3f} rad/s (cmd 0.5), drift {drift_mm:.2f} mm")
-    assert abs(w[2] - 0.5) / 0.5 < 0.15
-    assert drift_mm < 5.0
+    assert abs(w[2] - 0.5) / 0.5 < 0.10
+    assert drift_mm < 1.0
 
 
 def test_watchdog_stops_motion_when_commands_stop(vvv: System) -> None:
@@ -118,12 +123,12 @@ def test_watchdog_stops_motion_when_commands_stop(vvv: System) -> None:
 
 
 def test_vvv_ty_tracked(vvv: System) -> None:
-    """VVV T_Y at 10 mm/s for 2 s: achieved within 25 %; the ball comes back on −T_Y."""
+    """VVV T_Y at 10 mm/s for 2 s: achieved within 10 % (the issue: 25 %; measured 0.8 %)."""
     first, last = vvv.drive((0, 0.01, 0), (0, 0, 0), 2.0)
     vy = (last.position[1] - first.position[1]) / (last.stamp - first.stamp)
     print(f"VVV T_Y achieved {1e3 * vy:.2f} mm/s (cmd 10)")
     vvv.drive((0, -0.01, 0), (0, 0, 0), 2.0)
-    assert abs(vy - 0.01) / 0.01 < 0.25
+    assert abs(vy - 0.01) / 0.01 < 0.10
 
 
 def _send_raw(system: System, key: str, payload: bytes) -> None:
@@ -197,7 +202,7 @@ MOTIONS = [
 
 @pytest.mark.parametrize("mode", sorted({m for m, *_ in MOTIONS}))
 def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> None:
-    """In each configuration, every pure motion of Table II moves the ball along it."""
+    """In each configuration, every pure motion of Table II is achieved within 15 %."""
     system = System(tmp_path, mode=mode)
     try:
         for m, axis, lin, ang in MOTIONS:
@@ -214,7 +219,7 @@ def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> 
                 achieved = angular_rate(first, last, dt)[k - 3]
                 commanded = ang[k - 3]
             print(f"{mode} {axis}: commanded {commanded}, achieved {achieved:.4f}")
-            assert achieved * commanded > 0 and abs(achieved) > 0.3 * abs(commanded)
+            assert achieved == pytest.approx(commanded, rel=0.15)
             system.drive([-v for v in lin], [-v for v in ang], duration)  # come back
             assert math.isfinite(achieved)
     finally:
