@@ -12,6 +12,8 @@ in by a complementary filter: position and rotation moved a fraction ``gain`` to
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -19,6 +21,55 @@ from rollerctl.contact import Contact, ObjectShape, contacts
 from rollerctl.grasp import ContactType, build_grasp
 from rollerctl.model import HandModel
 from rollerctl.params import FINGERS
+
+
+def _cholesky_solve(
+    gram: list[list[float]], rhs: list[float], rank_tol: float
+) -> list[float] | None:
+    """Solution of ``gram x = rhs`` by Cholesky, in floats (6×6: cheaper than numpy.linalg).
+
+    ``None`` unless gram is positive definite with every squared pivot above
+    ``rank_tol`` × trace (the rank test).
+    """
+    n = len(rhs)
+    chol = [[0.0] * n for _ in range(n)]
+    trace = 0.0
+    for i in range(n):
+        trace += gram[i][i]
+    pivot_min = math.inf
+    for j in range(n):
+        lj = chol[j]
+        acc = gram[j][j]
+        for k in range(j):
+            acc -= lj[k] * lj[k]
+        if not acc > 0.0:
+            return None
+        d = math.sqrt(acc)
+        lj[j] = d
+        pivot_min = min(pivot_min, d)
+        inv = 1.0 / d
+        for i in range(j + 1, n):
+            li = chol[i]
+            acc = gram[i][j]
+            for k in range(j):
+                acc -= li[k] * lj[k]
+            li[j] = acc * inv
+    if not pivot_min * pivot_min > rank_tol * trace:
+        return None
+    y = [0.0] * n
+    for i in range(n):
+        li = chol[i]
+        acc = rhs[i]
+        for k in range(i):
+            acc -= li[k] * y[k]
+        y[i] = acc / li[i]
+    x = [0.0] * n
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= chol[k][i] * x[k]
+        x[i] = acc / chol[i][i]
+    return x
 
 
 def twist_from_joint_rates(
@@ -38,13 +89,11 @@ def twist_from_joint_rates(
     """
     gram = G_T.T @ G_T
     rhs = G_T.T @ (J_h @ theta_dot)
-    try:  # the common, full-rank case: Cholesky as the rank test, then one solve
-        chol = np.linalg.cholesky(gram)
-        pivots = chol.diagonal()
-        if pivots.min() ** 2 > rank_tol * float(gram.trace()):
-            return np.linalg.solve(gram, rhs)
-    except np.linalg.LinAlgError:
-        pass
+    # The common, full-rank case: Cholesky as the rank test, then the solve with its factor
+    # (6×6, in floats: numpy.linalg's wrappers cost more than the arithmetic).
+    nu = _cholesky_solve(gram.tolist(), rhs.tolist(), rank_tol)
+    if nu is not None:
+        return np.array(nu)
     eigval, eigvec = np.linalg.eigh(gram)
     keep = eigval > rank_tol * max(float(eigval[-1]), 1e-300)
     coords = (eigvec[:, keep].T @ rhs) / eigval[keep]

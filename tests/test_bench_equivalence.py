@@ -49,3 +49,17 @@ def test_vectorised_fit_equals_the_contact_fit(model: HandModel, mode: str) -> N
             np.testing.assert_allclose(fast[1], gaps, rtol=0, atol=1e-13)
             checked += 1
     assert checked >= 20
+
+
+def test_float_cholesky_twist_equals_least_squares() -> None:
+    """The odometry's float Cholesky solve gives numpy's least-squares twist (full rank)."""
+    from rollerctl.odometry import twist_from_joint_rates
+
+    rng = np.random.default_rng(3)
+    for m in (6, 7, 8, 9):
+        g_t = rng.normal(size=(m, 6))
+        j_h = rng.normal(size=(m, 9))
+        theta_dot = rng.normal(size=9)
+        nu = twist_from_joint_rates(j_h, g_t, theta_dot)
+        ref = np.linalg.lstsq(g_t, j_h @ theta_dot, rcond=None)[0]
+        np.testing.assert_allclose(nu, ref, rtol=1e-9, atol=1e-12)
