@@ -939,6 +939,22 @@ def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[
     return [JOINT_NAMES[j] for j in np.flatnonzero(on)] if on.any() else []
 
 
+_PRESS: dict[tuple[int, float], tuple[dict[int, Role], np.ndarray]] = {}
+
+
+def _press_preload(roles: dict[int, Role], preload_rad: float) -> np.ndarray:
+    """Preload [rad] per proximal: ``preload_rad`` on the fingers in contact, else 0.
+
+    Cached by the roles' identity (the layouts' dicts); the entry keeps them alive.
+    """
+    key = (id(roles), preload_rad)
+    cached = _PRESS.get(key)
+    if cached is None or cached[0] is not roles:
+        press = np.array([roles.get(i) in _PRESSING for i in FINGERS], dtype=float)
+        cached = _PRESS[key] = (roles, preload_rad * press)
+    return cached[1]
+
+
 #: Rows of :func:`roller_kinematics` per tuple of fingers.
 _FINGER_ROWS = {
     fs: np.array([i - 1 for i in fs])
@@ -1022,6 +1038,8 @@ class Controller:
         self._b = np.zeros(N_EQ_MAX)
         self._C = np.zeros((0, N_X))
         self._empty = np.zeros(0)
+        self._rows = N_EQ_MAX  # equality rows written last tick (the rest are zero rows)
+        self._solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self._initialised = False
         self._last_problem: QPProblem | None = None
         self.last_problem: QPProblem | None = None
@@ -1047,9 +1065,11 @@ class Controller:
     def _solve(self, problem: QPProblem) -> tuple[np.ndarray | None, str, int, float]:
         m = problem.A.shape[0]
         self._A[:m] = problem.A
-        self._A[m:] = 0.0
         self._b[:m] = problem.b
-        self._b[m:] = 0.0
+        if m != self._rows:  # rows beyond m are zero rows (the tail is zeroed once)
+            self._A[m:] = 0.0
+            self._b[m:] = 0.0
+            self._rows = m
         qp = self._qp
         if self._initialised:
             qp.update(
@@ -1062,8 +1082,9 @@ class Controller:
                 update_preconditioner=False,
             )
             qp.solve()
-            if qp.results.info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED:
-                return self._result()
+            info = qp.results.info
+            if info.status == self._solved:
+                return np.array(qp.results.x), "solved", info.iter, info.solve_time
         # First tick, or the warm start failed: initialise afresh (cold start) and solve.
         qp.settings.initial_guess = self._proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
         qp.init(
@@ -1249,9 +1270,13 @@ class Controller:
         # Fingers in contact press into the object. A joining finger does not: it tracks its
         # reference exactly, so that it meets the object with its reference on the contact
         # (a preload while approaching would leave the reference a preload behind it).
-        press = np.array([problem.roles.get(i) in _PRESSING for i in FINGERS], dtype=float)
-        position[PROXIMAL_IDX] += s.preload_rad * problem.proximal_closing * press
-        position = np.minimum(np.maximum(position, self.model.lower_rad), self.model.upper_rad)
+        press = _press_preload(problem.roles, s.preload_rad)
+        position[PROXIMAL_IDX] += press * problem.proximal_closing
+        np.minimum(
+            np.maximum(position, self.model.lower_rad, out=position),
+            self.model.upper_rad,
+            out=position,
+        )
         return Command(position, q_dot.copy(), self.effort_limits)
 
     @property
