@@ -197,7 +197,15 @@ class QPProblem:
             return self.contact_data
         fingers, point, obj, normal, gap, axial = self.contact_data
         return {
-            i: Contact(i, point[k], obj[k], normal[k], float(gap[k]), float(axial[k]), True)
+            i: Contact(
+                i,
+                np.array(point[k], dtype=float),
+                np.array(obj[k], dtype=float),
+                np.array(normal[k], dtype=float),
+                float(gap[k]),
+                float(axial[k]),
+                True,
+            )
             for k, i in enumerate(fingers)
         }
 
@@ -685,17 +693,77 @@ def _skew_batch(v: np.ndarray) -> np.ndarray:
     return (v @ _SKEW_MAP).reshape(-1, 3, 3)
 
 
-def _sphere_contacts(
-    radius_m: float, centre: np.ndarray, c: np.ndarray, axis: np.ndarray, r: float, half: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Side contacts of a sphere with K rollers at once: points, normals, gaps, axial, on_side."""
-    rel = centre - c
-    axial = (axis * rel).sum(axis=1)
-    radial = rel - axial[:, None] * axis
-    rho = np.sqrt((radial * radial).sum(axis=1))
-    normal = radial / rho[:, None]
-    point = c + axial[:, None] * axis + r * normal
-    return point, normal, rho - r - radius_m, axial, np.abs(axial) <= half
+def _sphere_side_rows(
+    sphere_radius_m: float,
+    centre: np.ndarray,
+    c: np.ndarray,
+    axis: np.ndarray,
+    r: float,
+    half: float,
+    gap_gain_1_s: float,
+    gap_rate_max_m_s: float,
+    compression_m: float,
+) -> tuple[list, list, list, list, list, list, list] | None:
+    """Sphere-on-roller-side contacts of K rollers in float arithmetic, with their row blocks.
+
+    Per contact: point, object point, normal, gap, axial coordinate, the 5×6 block T of the
+    rows over the roller frame's twist [v_C; ω] (linear slip J_v − [e]× J_ω with
+    e = p − C, spin nᵀJ_ω, normal nᵀ(J_v − [e]× J_ω)), the 5×6 block U over ν
+    (−v + [d]× ω with d = p − o, −nᵀω, its normal component) and the five right-hand
+    sides (gap correction along n, 0 on the spin, its normal part). ``None`` when a contact
+    is off a roller's side (the caller takes the exact method).
+
+    Raises:
+        ContactError: the centre lies on a roller axis.
+    """
+    ox, oy, oz = centre.tolist()
+    points, objs, normals, gaps, axials, blocks, rhs = [], [], [], [], [], [], []
+    for (cx, cy, cz), (ax, ay, az) in zip(c.tolist(), axis.tolist(), strict=True):
+        rx, ry, rz = ox - cx, oy - cy, oz - cz
+        axial = ax * rx + ay * ry + az * rz
+        rx, ry, rz = rx - axial * ax, ry - axial * ay, rz - axial * az
+        rho = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if rho < 1e-12:
+            raise ContactError("object centre on a roller axis")
+        if abs(axial) > half:
+            return None
+        n0, n1, n2 = rx / rho, ry / rho, rz / rho
+        px = cx + axial * ax + r * n0
+        py = cy + axial * ay + r * n1
+        pz = cz + axial * az + r * n2
+        gap = rho - r - sphere_radius_m
+        e0, e1, e2 = px - cx, py - cy, pz - cz
+        d0, d1, d2 = px - ox, py - oy, pz - oz
+        points.append((px, py, pz))
+        objs.append(
+            (ox - sphere_radius_m * n0, oy - sphere_radius_m * n1, oz - sphere_radius_m * n2)
+        )
+        normals.append((n0, n1, n2))
+        gaps.append(gap)
+        axials.append(axial)
+        blocks.append(
+            (
+                (
+                    (1.0, 0.0, 0.0, 0.0, e2, -e1),
+                    (0.0, 1.0, 0.0, -e2, 0.0, e0),
+                    (0.0, 0.0, 1.0, e1, -e0, 0.0),
+                    (0.0, 0.0, 0.0, n0, n1, n2),
+                    (n0, n1, n2, e1 * n2 - e2 * n1, e2 * n0 - e0 * n2, e0 * n1 - e1 * n0),
+                ),
+                (
+                    (-1.0, 0.0, 0.0, 0.0, -d2, d1),
+                    (0.0, -1.0, 0.0, d2, 0.0, -d0),
+                    (0.0, 0.0, -1.0, -d1, d0, 0.0),
+                    (0.0, 0.0, 0.0, -n0, -n1, -n2),
+                    (-n0, -n1, -n2, n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0),
+                ),
+            )
+        )
+        gap_eff = max(gap, 0.0) + min(gap + compression_m, 0.0)
+        rate = gap_gain_1_s * gap_eff
+        rate = -gap_rate_max_m_s if rate < -gap_rate_max_m_s else min(rate, gap_rate_max_m_s)
+        rhs += (rate * n0, rate * n1, rate * n2, 0.0, rate)
+    return points, objs, normals, gaps, axials, blocks, rhs
 
 
 def roller_kinematics(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -776,15 +844,30 @@ def build_problem(
         else:
             sel = lay.contact_index
             c, axis, jac = kinematics[0][sel], kinematics[1][sel], kinematics[2][sel]
+        fast = None
         if isinstance(state.shape, Sphere):
-            point, normal, gap, axial, side = _sphere_contacts(
-                state.shape.radius_m, centre, c, axis, hp.roller_radius, 0.5 * hp.roller_length
+            fast = _sphere_side_rows(
+                state.shape.radius_m,
+                centre,
+                c,
+                axis,
+                hp.roller_radius,
+                0.5 * hp.roller_length,
+                s.gap_gain / dt,
+                s.gap_rate_max_m_s,
+                s.compression_m,
             )
-            if (gap + (state.shape.radius_m + hp.roller_radius)).min() < 1e-12:
-                raise ContactError("object centre on a roller axis")
-        else:
-            side = np.zeros(n_c, dtype=bool)
-        if not side.all():  # off the roller's end (or another shape): the exact method
+        if fast is not None:
+            point, obj, normal, gap_list, axial, blocks, rhs = fast
+            contacts_out = (fingers, point, obj, normal, gap_list, axial)
+            tu = np.array(blocks)  # (K, 2, 5, 6)
+            rows = np.empty((n_c, ROWS_PER_CONTACT, N_X))
+            np.matmul(tu[:, 0], jac, out=rows[:, :, :N_Q])
+            rows[:, :, N_Q:] = tu[:, 1]
+            flat = rows.reshape(-1, N_X)
+            b_contact = np.array(rhs)[lay.contact_rows]
+            gap = np.array(gap_list)
+        else:  # off the roller's end (or another shape): the exact method
             cs = [
                 state.shape.contact_with_roller(
                     pose, model.roller_placement(i), hp.roller_radius, hp.roller_length, i
@@ -795,32 +878,29 @@ def build_problem(
             normal = np.array([x.normal_G for x in cs])
             gap = np.array([x.gap_m for x in cs])
             contacts_out = {x.finger: x for x in cs}
-        else:
-            obj = centre - state.shape.radius_m * normal
-            contacts_out = (fingers, point, obj, normal, gap, axial)
-        # Per contact, five rows over x = (θ̇, ν), in G: the linear slip x, y, z
-        # (J_p θ̇ − v − ω × d), the spin about the normal and the normal slip.
-        jv, jw = jac[:, :3], jac[:, 3:]
-        rows = lay.rows_template.copy()  # holds the − v entries
-        # [e]× for e = p − C (roller material point: J_v − [e]× J_ω) and [d]× for d = p − o
-        # (− ω × d = [d]× ω), both from one matmul
-        skews = (np.concatenate((point - c, point - centre)) @ _SKEW_MAP).reshape(2, n_c, 3, 3)
-        rows[:, :3, :N_Q] = jv - skews[0] @ jw
-        rows[:, :3, N_Q + 3 :] = skews[1]
-        n_row = normal[:, None, :]
-        rows[:, 3, :N_Q] = (n_row @ jw)[:, 0]
-        rows[:, 3, N_Q + 3 :] = -normal
-        rows[:, 4] = (n_row @ rows[:, :3])[:, 0]
-        flat = rows.reshape(-1, N_X)
-        gap_eff = np.maximum(gap, 0.0) + np.minimum(gap + s.compression_m, 0.0)
-        gap_rate = np.minimum(
-            np.maximum(s.gap_gain / dt * gap_eff, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
-        )
-        b_all = np.empty((n_c, ROWS_PER_CONTACT))
-        b_all[:, :3] = gap_rate[:, None] * normal
-        b_all[:, 3] = 0.0
-        b_all[:, 4] = gap_rate
-        b_contact = b_all.reshape(-1)[lay.contact_rows]
+            # Per contact, five rows over x = (θ̇, ν), in G: the linear slip x, y, z
+            # (J_p θ̇ − v − ω × d), the spin about the normal and the normal slip.
+            jv, jw = jac[:, :3], jac[:, 3:]
+            rows = lay.rows_template.copy()  # holds the − v entries
+            # [e]× for e = p − C (roller material point: J_v − [e]× J_ω) and [d]× for
+            # d = p − o (− ω × d = [d]× ω), both from one matmul
+            skews = (np.concatenate((point - c, point - centre)) @ _SKEW_MAP).reshape(2, n_c, 3, 3)
+            rows[:, :3, :N_Q] = jv - skews[0] @ jw
+            rows[:, :3, N_Q + 3 :] = skews[1]
+            n_row = normal[:, None, :]
+            rows[:, 3, :N_Q] = (n_row @ jw)[:, 0]
+            rows[:, 3, N_Q + 3 :] = -normal
+            rows[:, 4] = (n_row @ rows[:, :3])[:, 0]
+            flat = rows.reshape(-1, N_X)
+            gap_eff = np.maximum(gap, 0.0) + np.minimum(gap + s.compression_m, 0.0)
+            gap_rate = np.minimum(
+                np.maximum(s.gap_gain / dt * gap_eff, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
+            )
+            b_all = np.empty((n_c, ROWS_PER_CONTACT))
+            b_all[:, :3] = gap_rate[:, None] * normal
+            b_all[:, 3] = 0.0
+            b_all[:, 4] = gap_rate
+            b_contact = b_all.reshape(-1)[lay.contact_rows]
         if len(lay.support_soft):
             soft = flat[lay.support_soft]
             H += soft.T @ (lay.support_soft_w[:, None] * soft)
