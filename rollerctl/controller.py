@@ -772,14 +772,14 @@ def roller_kinematics(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndar
     Read from the data of the last ``model.update``: computed once per tick and shared by
     the contact fit and the QP assembly.
     """
-    centres = np.empty((3, 3))
-    axes = np.empty((3, 3))
-    jac = np.empty((3, 6, N_Q))
-    for k, i in enumerate(FINGERS):
-        placement = model.roller_placement(i)
-        centres[k] = placement.translation
-        axes[k] = placement.rotation[:, 2]
-        jac[k] = model.roller_jacobian(i)
+    data = model.data
+    frames = [model.roller_frame[i] for i in FINGERS]
+    placements = np.array([data.oMf[f].homogeneous for f in frames])  # (3, 4, 4)
+    jac = np.array(
+        [pin.getFrameJacobian(model.model, data, f, pin.LOCAL_WORLD_ALIGNED) for f in frames]
+    )
+    centres = placements[:, :3, 3]
+    axes = placements[:, :3, 2]
     return centres, axes, jac
 
 
