@@ -42,6 +42,7 @@ from rollerctl.configurations import (
     configuration,
 )
 from rollerctl.contact import Contact, ObjectShape, Sphere
+from rollerctl.estimation import fit_centre_to_contacts, fit_sphere_centre
 from rollerctl.exceptions import ContactError, SolverError
 from rollerctl.grasp import object_point_map, roller_point_jacobian
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel
@@ -269,25 +270,28 @@ def _clamp(value: float, lo: float, hi: float) -> float:
     return lo if value < lo else hi if value > hi else value
 
 
-_LIMITS: dict[int, tuple[HandModel, np.ndarray, np.ndarray]] = {}
+_LIMITS: dict[int, tuple[HandModel, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
 def _bounds_into(model: HandModel, theta: np.ndarray, dt: float) -> np.ndarray:
-    """:func:`_bounds` as one (2, 15) array: rows lb, ub of x = (θ̇, ν) (ν: ±NU_BOUND)."""
+    """:func:`_bounds` as one (2, 15) array: rows lb, ub of x = (θ̇, ν) (ν: ±NU_BOUND).
+
+    The URDF limits are read once per model (they are constants of the hand).
+    """
     cached = _LIMITS.get(id(model))
     if cached is None or cached[0] is not model:
         limits = np.stack((model.lower_rad, model.upper_rad))
         template = np.empty((2, N_X))
         template[0, N_Q:] = -NU_BOUND
         template[1, N_Q:] = NU_BOUND
-        cached = _LIMITS[id(model)] = (model, limits, template)
-    _, limits, template = cached
+        v = model.velocity_limit_rad_s
+        cached = _LIMITS[id(model)] = (model, limits, template, -v, v.copy())
+    _, limits, template, v_lo, v_hi = cached
     out = template.copy()
     q = out[:, :N_Q]
-    v = model.velocity_limit_rad_s
     np.subtract(limits, theta, out=q)
     q /= dt
-    np.minimum(np.maximum(q, -v, out=q), v, out=q)
+    np.minimum(np.maximum(q, v_lo, out=q), v_hi, out=q)
     return out
 
 
@@ -717,7 +721,8 @@ def _sphere_side_rows(
         ContactError: the centre lies on a roller axis.
     """
     ox, oy, oz = centre.tolist()
-    points, objs, normals, gaps, axials, blocks, rhs = [], [], [], [], [], [], []
+    points, objs, normals, gaps, axials, rhs = [], [], [], [], [], []
+    blocks: list[float] = []  # K × (T, U) flat, row-major
     for (cx, cy, cz), (ax, ay, az) in zip(c.tolist(), axis.tolist(), strict=True):
         rx, ry, rz = ox - cx, oy - cy, oz - cz
         axial = ax * rx + ay * ry + az * rz
@@ -741,23 +746,17 @@ def _sphere_side_rows(
         normals.append((n0, n1, n2))
         gaps.append(gap)
         axials.append(axial)
-        blocks.append(
-            (
-                (
-                    (1.0, 0.0, 0.0, 0.0, e2, -e1),
-                    (0.0, 1.0, 0.0, -e2, 0.0, e0),
-                    (0.0, 0.0, 1.0, e1, -e0, 0.0),
-                    (0.0, 0.0, 0.0, n0, n1, n2),
-                    (n0, n1, n2, e1 * n2 - e2 * n1, e2 * n0 - e0 * n2, e0 * n1 - e1 * n0),
-                ),
-                (
-                    (-1.0, 0.0, 0.0, 0.0, -d2, d1),
-                    (0.0, -1.0, 0.0, d2, 0.0, -d0),
-                    (0.0, 0.0, -1.0, -d1, d0, 0.0),
-                    (0.0, 0.0, 0.0, -n0, -n1, -n2),
-                    (-n0, -n1, -n2, n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0),
-                ),
-            )
+        blocks += (
+            *(1.0, 0.0, 0.0, 0.0, e2, -e1),
+            *(0.0, 1.0, 0.0, -e2, 0.0, e0),
+            *(0.0, 0.0, 1.0, e1, -e0, 0.0),
+            *(0.0, 0.0, 0.0, n0, n1, n2),
+            *(n0, n1, n2, e1 * n2 - e2 * n1, e2 * n0 - e0 * n2, e0 * n1 - e1 * n0),
+            *(-1.0, 0.0, 0.0, 0.0, -d2, d1),
+            *(0.0, -1.0, 0.0, d2, 0.0, -d0),
+            *(0.0, 0.0, -1.0, -d1, d0, 0.0),
+            *(0.0, 0.0, 0.0, -n0, -n1, -n2),
+            *(-n0, -n1, -n2, n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0),
         )
         gap_eff = max(gap, 0.0) + min(gap + compression_m, 0.0)
         rate = gap_gain_1_s * gap_eff
@@ -860,7 +859,7 @@ def build_problem(
         if fast is not None:
             point, obj, normal, gap_list, axial, blocks, rhs = fast
             contacts_out = (fingers, point, obj, normal, gap_list, axial)
-            tu = np.array(blocks)  # (K, 2, 5, 6)
+            tu = np.array(blocks).reshape(n_c, 2, ROWS_PER_CONTACT, 6)
             rows = np.empty((n_c, ROWS_PER_CONTACT, N_X))
             np.matmul(tu[:, 0], jac, out=rows[:, :, :N_Q])
             rows[:, :, N_Q:] = tu[:, 1]
@@ -1293,17 +1292,18 @@ class Controller:
         fingers = self.contact_fingers()
         if gain <= 0.0 or not fingers:
             return
-        from rollerctl.estimation import fit_centre_to_contacts, fit_sphere_centre
-
         try:
             if isinstance(self.shape, Sphere):
-                sel = _FINGER_ROWS[fingers]
+                centres, axes = kinematics[0], kinematics[1]
+                if len(fingers) < 3:
+                    sel = _FINGER_ROWS[fingers]
+                    centres, axes = centres[sel], axes[sel]
                 hp = self.model.params
                 fit = fit_sphere_centre(
                     self.shape.radius_m,
                     self.odometry.pose_G.translation,
-                    kinematics[0][sel],
-                    kinematics[1][sel],
+                    centres,
+                    axes,
                     hp.roller_radius,
                     hp.roller_length,
                 )
