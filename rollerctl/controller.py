@@ -1014,7 +1014,7 @@ def solve_reference(
 def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[str]:
     """Names of the free joints whose rate sits on a bound of the box (position or velocity)."""
     q = x[:N_Q]
-    on = (((q - problem.lb[:N_Q]) < tol) | ((problem.ub[:N_Q] - q) < tol)) & problem.free
+    on = (np.minimum(q - problem.lb[:N_Q], problem.ub[:N_Q] - q) < tol) & problem.free
     return [JOINT_NAMES[j] for j in np.flatnonzero(on)] if on.any() else []
 
 
@@ -1245,8 +1245,8 @@ class Controller:
         x, status, iters, solve_us = self._solve(problem)
         if x is None or not math.isfinite(float(x.sum())):
             return self._safe(theta, status, iters, solve_us, target)
-        x = np.minimum(np.maximum(x, problem.lb), problem.ub)
-        residual = float(np.max(np.abs(problem.A @ x - problem.b))) if problem.A.size else 0.0
+        np.minimum(np.maximum(x, problem.lb, out=x), problem.ub, out=x)  # x is ours
+        residual = float(np.abs(problem.A @ x - problem.b).max()) if problem.A.size else 0.0
         # Transition bookkeeping.
         progress, reached = self._progress(problem)
         if reached and self.active != self.goal:
