@@ -22,6 +22,12 @@ from rollerctl.grasp import ContactType, build_grasp
 from rollerctl.model import HandModel
 from rollerctl.params import FINGERS
 
+try:  # SciPy's LAPACK wrappers (a dependency of qpsolvers): the Cholesky of the 6×6 gram
+    from scipy.linalg.lapack import dpotrf as _potrf
+    from scipy.linalg.lapack import dpotrs as _potrs
+except ImportError:  # pragma: no cover - depends on the environment
+    _potrf = _potrs = None
+
 
 def _cholesky_solve(
     gram: list[list[float]], rhs: list[float], rank_tol: float
@@ -90,10 +96,15 @@ def twist_from_joint_rates(
     gram = G_T.T @ G_T
     rhs = G_T.T @ (J_h @ theta_dot)
     # The common, full-rank case: Cholesky as the rank test, then the solve with its factor
-    # (6×6, in floats: numpy.linalg's wrappers cost more than the arithmetic).
-    nu = _cholesky_solve(gram.tolist(), rhs.tolist(), rank_tol)
-    if nu is not None:
-        return np.array(nu)
+    # (LAPACK directly: numpy.linalg's wrappers cost more than the 6×6 arithmetic).
+    if _potrf is not None:
+        chol, info = _potrf(gram, lower=1, clean=0)
+        if info == 0 and chol.diagonal().min() ** 2 > rank_tol * float(gram.trace()):
+            return _potrs(chol, rhs, lower=1)[0]
+    else:  # pragma: no cover - without SciPy (qpsolvers brings it): the same in floats
+        nu = _cholesky_solve(gram.tolist(), rhs.tolist(), rank_tol)
+        if nu is not None:
+            return np.array(nu)
     eigval, eigvec = np.linalg.eigh(gram)
     keep = eigval > rank_tol * max(float(eigval[-1]), 1e-300)
     coords = (eigvec[:, keep].T @ rhs) / eigval[keep]

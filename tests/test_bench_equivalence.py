@@ -63,3 +63,16 @@ def test_float_cholesky_twist_equals_least_squares() -> None:
         nu = twist_from_joint_rates(j_h, g_t, theta_dot)
         ref = np.linalg.lstsq(g_t, j_h @ theta_dot, rcond=None)[0]
         np.testing.assert_allclose(nu, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_float_cholesky_fallback_solves_and_rejects_rank_deficiency() -> None:
+    """The SciPy-less float Cholesky solves a full-rank gram and rejects a singular one."""
+    from rollerctl.odometry import _cholesky_solve
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(8, 6))
+    gram, rhs = a.T @ a, rng.normal(size=6)
+    x = _cholesky_solve(gram.tolist(), rhs.tolist(), 1e-9)
+    np.testing.assert_allclose(x, np.linalg.solve(gram, rhs), rtol=1e-9, atol=1e-12)
+    a[:, 5] = a[:, 4]  # two equal columns: rank 5
+    assert _cholesky_solve((a.T @ a).tolist(), rhs.tolist(), 1e-9) is None
