@@ -526,6 +526,12 @@ class _Layout:
     a_static: np.ndarray  # (F + S, 15): fixed-rate and sync rows
     closing_slot: np.ndarray  # finger − 1 of each contact finger
     contact_range: np.ndarray  # arange(K)
+    # The same as plain lists, for float arithmetic:
+    contact_rows_list: list[int]
+    fixed_index_list: list[int]
+    fixed_hold_list: list[tuple[int, int, float]]  # (row, joint, target)
+    fixed_open_list: list[tuple[int, int]]  # (row, joint)
+    error_list: list[tuple[int, float]]  # (joint, target)
 
 
 _LAYOUTS: dict[tuple[str, str, int], tuple[ControllerSettings, _Layout]] = {}
@@ -679,6 +685,11 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         a_static=np.concatenate((fixed_rows, sync_rows)),
         closing_slot=ints([i - 1 for i in fingers]),
         contact_range=np.arange(len(fingers)),
+        contact_rows_list=[int(r) for r in contact_rows],
+        fixed_index_list=[int(j) for j in f_index],
+        fixed_hold_list=[(int(k), int(f_index[k]), float(f_target[k])) for k in hold],
+        fixed_open_list=[(int(k), int(f_index[k])) for k in opening],
+        error_list=[(int(j), float(t)) for j, t in zip(e_piv, e_tgt, strict=True)],
     )
     _LAYOUTS[key] = (s, layout)
     return layout
@@ -864,7 +875,7 @@ def build_problem(
             np.matmul(tu[:, 0], jac, out=rows[:, :, :N_Q])
             rows[:, :, N_Q:] = tu[:, 1]
             flat = rows.reshape(-1, N_X)
-            b_contact = np.array(rhs)[lay.contact_rows]
+            b_contact = [rhs[r] for r in lay.contact_rows_list]
             gap = np.array(gap_list)
         else:  # off the roller's end (or another shape): the exact method
             cs = [
@@ -899,7 +910,7 @@ def build_problem(
             b_all[:, :3] = gap_rate[:, None] * normal
             b_all[:, 3] = 0.0
             b_all[:, 4] = gap_rate
-            b_contact = b_all.reshape(-1)[lay.contact_rows]
+            b_contact = b_all.reshape(-1)[lay.contact_rows].tolist()
         if len(lay.support_soft):
             soft = flat[lay.support_soft]
             H += soft.T @ (lay.support_soft_w[:, None] * soft)
@@ -923,25 +934,22 @@ def build_problem(
         a_contact = flat[lay.contact_rows]
     else:
         a_contact = np.zeros((0, N_X))
-        b_contact = np.zeros(0)
+        b_contact = []
         approach_gap = 0.0
         closing = np.zeros(3)
         drive = support = np.zeros((0, N_X))
 
-    # Fixed joint rates: zero, pivot holds, opening proximals; within the box.
-    idx = lay.fixed_index
-    rate = np.zeros(len(idx) + len(lay.sync_rows))
-    if len(lay.fixed_hold):
-        rate[lay.fixed_hold] = (lay.fixed_hold_target - theta[lay.fixed_hold_joint]) / dt
-    if len(lay.fixed_open):
-        rate[lay.fixed_open] = np.minimum(
-            np.maximum(
-                (s.open_proximal_rad - theta[lay.fixed_open_joint]) / dt, -s.open_rate_rad_s
-            ),
-            s.open_rate_rad_s,
-        )
-    b_fixed = rate[: len(idx)]
-    np.minimum(np.maximum(b_fixed, lb[idx], out=b_fixed), ub[idx], out=b_fixed)
+    # Fixed joint rates: zero, pivot holds, opening proximals; within the box (floats).
+    th = theta.tolist()
+    lo, hi = bounds[0].tolist(), bounds[1].tolist()
+    rate = [0.0] * (len(lay.fixed_index_list) + len(lay.sync_rows))
+    for pos, j, tgt in lay.fixed_hold_list:
+        rate[pos] = (tgt - th[j]) / dt
+    v_open = s.open_rate_rad_s
+    for pos, j in lay.fixed_open_list:
+        rate[pos] = _clamp((s.open_proximal_rad - th[j]) / dt, -v_open, v_open)
+    for pos, j in enumerate(lay.fixed_index_list):
+        rate[pos] = _clamp(rate[pos], lo[j], hi[j])
     # Transition: pivots driven softly at a bounded rate.
     if len(lay.drive_pivots):
         jp_ = lay.drive_pivots
@@ -951,13 +959,9 @@ def build_problem(
         r = np.minimum(np.maximum(r, lb[jp_]), ub[jp_])
         diag[jp_] += s.pivot_drive_weight
         g[jp_] -= s.pivot_drive_weight * r
-    pivot_error = (
-        float(abs(lay.error_targets - theta[lay.error_pivots]).max())
-        if len(lay.error_pivots)
-        else 0.0
-    )
+    pivot_error = max((abs(tgt - th[j]) for j, tgt in lay.error_list), default=0.0)
     A = np.concatenate((a_contact, lay.a_static))
-    b = np.concatenate((b_contact, rate))
+    b = np.array(b_contact + rate)
     return QPProblem(
         H=H,
         g=g,
