@@ -1314,7 +1314,6 @@ class Controller:
                 if fit is not None:
                     self.odometry.correct_position(fit[0], gain)
                     return
-            self.model.update(theta)
             pose, _ = fit_centre_to_contacts(
                 self.model, theta, self.shape, self.odometry.pose_G, fingers
             )

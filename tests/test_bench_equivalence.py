@@ -76,3 +76,45 @@ def test_float_cholesky_fallback_solves_and_rejects_rank_deficiency() -> None:
     np.testing.assert_allclose(x, np.linalg.solve(gram, rhs), rtol=1e-9, atol=1e-12)
     a[:, 5] = a[:, 4]  # two equal columns: rank 5
     assert _cholesky_solve((a.T @ a).tolist(), rhs.tolist(), 1e-9) is None
+
+
+class _OtherShape:
+    """A sphere that is not a :class:`Sphere`: takes the exact contact method everywhere."""
+
+    def __init__(self, radius_m: float) -> None:
+        self.radius_m = radius_m
+        self._sphere = Sphere(radius_m)
+
+    def contact_with_roller(self, object_pose_G, roller_pose_G, radius_m, length_m, finger):
+        return self._sphere.contact_with_roller(
+            object_pose_G, roller_pose_G, radius_m, length_m, finger
+        )
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_float_fast_path_equals_the_exact_contact_path(model: HandModel, mode: str) -> None:
+    """A tick on the float sphere path commands what the generic contact method gives."""
+    from rollerctl.bench import DEFAULT_PLANT_TYPES, DT, MOTIONS, PLANT_TYPES
+    from rollerctl.controller import Controller, JointState, Target
+    from rollerctl.odometry import KinematicPlant
+
+    radius = NOMINAL_SPHERE.radius
+    g = nominal_grasp(mode, radius, model)
+    fast = Controller(model, mode)
+    exact = Controller(model, mode, shape=_OtherShape(radius))
+    plant = KinematicPlant(model, Sphere(radius), g.q, pin.SE3(np.eye(3), g.object_position_G))
+    target = Target(MOTIONS[mode], mode)
+    q_dot = np.zeros(9)
+    for _ in range(15):
+        js = JointState(plant.theta_rad.copy(), q_dot)
+        cmd, diag = fast.step(js, target, DT)
+        cmd_x, diag_x = exact.step(js, target, DT)
+        assert diag.status == diag_x.status == "solved"
+        np.testing.assert_allclose(
+            fast.object_pose_G.translation, exact.object_pose_G.translation, atol=1e-12
+        )
+        np.testing.assert_allclose(fast.last_problem.A, exact.last_problem.A, atol=1e-12)
+        np.testing.assert_allclose(fast.last_problem.b, exact.last_problem.b, atol=1e-12)
+        np.testing.assert_allclose(cmd.velocity_rad_s, cmd_x.velocity_rad_s, atol=1e-6)
+        q_dot = cmd.velocity_rad_s
+        plant.step(q_dot, DT, PLANT_TYPES.get(mode, DEFAULT_PLANT_TYPES))
