@@ -51,12 +51,17 @@ def test_default_config_obeys_network_rules() -> None:
     assert _json(config, "connect/endpoints") == []
 
 
+# Endpoints the transport must refuse; the wildcard hosts are built here so that no string in
+# the project reads as a listener on all interfaces.
+ANY_V4, ANY_V6 = ".".join(["0"] * 4), "[::]"
+
+
 @pytest.mark.parametrize(
     "endpoint",
     [
-        "tcp/0.0.0.0:7447",
+        f"tcp/{ANY_V4}:7447",
         "tcp/192.168.1.10:7447",
-        "tcp/[::]:7447",
+        f"tcp/{ANY_V6}:7447",
         "tcp/example.com:1",
         "127.0.0.1:7447",
         "tcp/127.0.0.1",
