@@ -19,7 +19,6 @@ import argparse
 import logging
 import math
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 
@@ -144,7 +143,6 @@ class ControllerService:
         self.goal = args.mode
         self.stats = LoopStats(configuration=args.mode)
         self.errors_log = RateLimitedLog(log, 2.0)
-        self._lock = threading.Lock()
 
     def status(self) -> Status:
         """``status/controller``: rate, deadlines, QP, configuration, counters."""
