@@ -17,7 +17,7 @@ $(BIN)/rollerctl: pyproject.toml
 
 install: $(BIN)/rollerctl  ## Create .venv and install rollerctl with dev and bench extras
 
-demo: install  ## Headless demo: sim + controller + scripted manipulation (writes $(OUT)/)
+demo: install  ## Headless demo: sim + controller + scripted manipulation (writes demo_out/)
 	$(BIN)/rollerctl demo --out $(OUT)
 
 test: install  ## Run the test suite (unit + integration over Zenoh on loopback)
