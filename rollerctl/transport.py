@@ -301,6 +301,20 @@ class MessagePublisher:
         self._publisher.undeclare()
 
 
+def _decode_sample(
+    sample: zenoh.Sample, msg_type: type[M], rejects: RejectCounter, source: str = ""
+) -> tuple[str, M] | None:
+    """``(key, message)`` of a PUT sample, or None (a DELETE, or a counted reject)."""
+    if sample.kind != zenoh.SampleKind.PUT:
+        return None
+    key = str(sample.key_expr)
+    try:
+        return key, decode(msg_type, sample.payload.to_bytes())
+    except ValidationError as error:
+        rejects.reject_error(error, source or key)
+        return None
+
+
 class Latest(Generic[M]):
     """Subscriber callback keeping the latest valid message of one type.
 
@@ -331,16 +345,13 @@ class Latest(Generic[M]):
 
     def __call__(self, sample: zenoh.Sample) -> None:
         """Zenoh callback: decode, keep if valid, count if not."""
-        if sample.kind != zenoh.SampleKind.PUT:
+        decoded = _decode_sample(sample, self.msg_type, self.rejects, self.source)
+        if decoded is None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                with self._lock:
+                    self.rejected += 1
             return
-        key = str(sample.key_expr)
-        try:
-            msg = decode(self.msg_type, sample.payload.to_bytes())
-        except ValidationError as error:
-            with self._lock:
-                self.rejected += 1
-            self.rejects.reject_error(error, self.source or key)
-            return
+        key, msg = decoded
         now = time.monotonic()
         with self._lock:
             self._msg, self._time_s, self._key = msg, now, key
@@ -400,14 +411,10 @@ class LatestByKey(Generic[M]):
 
     def __call__(self, sample: zenoh.Sample) -> None:
         """Zenoh callback: decode, keep per key if valid, count if not."""
-        if sample.kind != zenoh.SampleKind.PUT:
+        decoded = _decode_sample(sample, self.msg_type, self.rejects)
+        if decoded is None:
             return
-        key = str(sample.key_expr)
-        try:
-            msg = decode(self.msg_type, sample.payload.to_bytes())
-        except ValidationError as error:
-            self.rejects.reject_error(error, key)
-            return
+        key, msg = decoded
         now = time.monotonic()
         with self._lock:
             self._latest[key] = (msg, now)
