@@ -52,6 +52,15 @@ PLANT_TYPES = {
 DEFAULT_PLANT_TYPES = {1: ContactType.SOFT, 2: ContactType.SOFT}
 
 
+def representative_plant(model: HandModel, mode: str) -> tuple[KinematicPlant, Target, dict]:
+    """A configuration's benchmark state: plant at the nominal grasp, motion, plant contacts."""
+    g = nominal_grasp(mode, NOMINAL_SPHERE.radius, model)
+    plant = KinematicPlant(
+        model, Sphere(NOMINAL_SPHERE.radius), g.q, pin.SE3(np.eye(3), g.object_position_G)
+    )
+    return plant, Target(MOTIONS[mode], mode), PLANT_TYPES.get(mode, DEFAULT_PLANT_TYPES)
+
+
 def _percentiles(samples_us: list[float]) -> dict[str, float]:
     a = np.asarray(samples_us)
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99))}
@@ -101,14 +110,9 @@ def run(model: HandModel, ticks_per_mode: int, with_pink: bool = True) -> dict[s
     }
     pink_parts = _pink_setup(model) if with_pink else None
     for mode in MODES:
-        g = nominal_grasp(mode, NOMINAL_SPHERE.radius, model)
         ctl = Controller(model, mode)
         base = ReferenceController(model, mode)
-        plant = KinematicPlant(
-            model, Sphere(NOMINAL_SPHERE.radius), g.q, pin.SE3(np.eye(3), g.object_position_G)
-        )
-        types = PLANT_TYPES.get(mode, DEFAULT_PLANT_TYPES)
-        target = Target(MOTIONS[mode], mode)
+        plant, target, types = representative_plant(model, mode)
         q_dot = np.zeros(9)
         for k in range(ticks_per_mode + 20):
             js = JointState(plant.theta_rad.copy(), q_dot)

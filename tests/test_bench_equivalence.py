@@ -94,16 +94,12 @@ class _OtherShape:
 @pytest.mark.parametrize("mode", MODES)
 def test_float_fast_path_equals_the_exact_contact_path(model: HandModel, mode: str) -> None:
     """A tick on the float sphere path commands what the generic contact method gives."""
-    from rollerctl.bench import DEFAULT_PLANT_TYPES, DT, MOTIONS, PLANT_TYPES
-    from rollerctl.controller import Controller, JointState, Target
-    from rollerctl.odometry import KinematicPlant
+    from rollerctl.bench import DT, representative_plant
+    from rollerctl.controller import Controller, JointState
 
-    radius = NOMINAL_SPHERE.radius
-    g = nominal_grasp(mode, radius, model)
     fast = Controller(model, mode)
-    exact = Controller(model, mode, shape=_OtherShape(radius))
-    plant = KinematicPlant(model, Sphere(radius), g.q, pin.SE3(np.eye(3), g.object_position_G))
-    target = Target(MOTIONS[mode], mode)
+    exact = Controller(model, mode, shape=_OtherShape(NOMINAL_SPHERE.radius))
+    plant, target, types = representative_plant(model, mode)
     q_dot = np.zeros(9)
     for _ in range(15):
         js = JointState(plant.theta_rad.copy(), q_dot)
@@ -117,4 +113,4 @@ def test_float_fast_path_equals_the_exact_contact_path(model: HandModel, mode: s
         np.testing.assert_allclose(fast.last_problem.b, exact.last_problem.b, atol=1e-12)
         np.testing.assert_allclose(cmd.velocity_rad_s, cmd_x.velocity_rad_s, atol=1e-6)
         q_dot = cmd.velocity_rad_s
-        plant.step(q_dot, DT, PLANT_TYPES.get(mode, DEFAULT_PLANT_TYPES))
+        plant.step(q_dot, DT, types)

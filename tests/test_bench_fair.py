@@ -3,16 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
-from rollerctl.bench import DEFAULT_PLANT_TYPES, DT, MOTIONS, PLANT_TYPES, run
-from rollerctl.configurations import MODES, nominal_grasp
-from rollerctl.contact import Sphere
-from rollerctl.controller import Controller, JointState, ReferenceController, Target
+from rollerctl.bench import DT, representative_plant, run
+from rollerctl.configurations import MODES
+from rollerctl.controller import Controller, JointState, ReferenceController
 from rollerctl.model import HandModel
-from rollerctl.odometry import KinematicPlant
-from rollerctl.params import NOMINAL_SPHERE
 
 
 @pytest.fixture(scope="module")
@@ -30,14 +26,9 @@ def test_baseline_controller_sees_the_same_states(model: HandModel) -> None:
 @pytest.mark.parametrize("mode", MODES)
 def test_reference_controller_commands_what_the_workspace_does(model: HandModel, mode: str) -> None:
     """The qpsolvers tick commands the hot path's rates (to the solver tolerance)."""
-    g = nominal_grasp(mode, NOMINAL_SPHERE.radius, model)
     ctl = Controller(model, mode)
     base = ReferenceController(model, mode)
-    plant = KinematicPlant(
-        model, Sphere(NOMINAL_SPHERE.radius), g.q, pin.SE3(np.eye(3), g.object_position_G)
-    )
-    types = PLANT_TYPES.get(mode, DEFAULT_PLANT_TYPES)
-    target = Target(MOTIONS[mode], mode)
+    plant, target, types = representative_plant(model, mode)
     q_dot = np.zeros(9)
     for _ in range(20):
         js = JointState(plant.theta_rad.copy(), q_dot)
