@@ -55,6 +55,16 @@ class GripForce:
         return {i: float(self.effort[PROXIMAL_IDX[i - 1]]) for i in FINGERS}
 
 
+def uniform_grip(model: HandModel, proximal_effort: float) -> np.ndarray:
+    """Effort limits (9): one proximal effort [N·m] for every finger, the URDF's elsewhere.
+
+    For a fixed grip instead of the grip table (``Controller(effort_limits=...)``).
+    """
+    effort = np.array(model.effort_limit, dtype=float)
+    effort[PROXIMAL_IDX] = np.clip(proximal_effort, 0.0, effort[PROXIMAL_IDX])
+    return effort
+
+
 def rule_normal_force(
     mass_kg: float, friction: float, n_contacts: int, margin: float = 2.0
 ) -> float:

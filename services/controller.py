@@ -26,7 +26,12 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.configurations import MODES, coupling_weights
+from rollerctl.contact import Sphere, pose_from_position
+from rollerctl.controller import Controller, Target
+from rollerctl.controller import JointState as MeasuredJoints
+from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointCommand, JointState, ModeCommand, ObjectState, Status, Twist
+from rollerctl.model import HandModel
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.ratelimit import RateLimitedLog
 from rollerctl.systemd import SystemdNotifier
@@ -121,17 +126,10 @@ class ControllerService:
     """The loop around the pure controller: inputs, clock, outputs, status."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from rollerctl.contact import Sphere
-        from rollerctl.controller import Controller  # heavy: Pinocchio + proxsuite
-        from rollerctl.model import PROXIMAL_IDX, HandModel
-
         self.args = args
         self.dt_s = 1.0 / float(args.rate)
         model = HandModel()
-        efforts = None
-        if args.grip_effort is not None:  # one proximal effort instead of the grip table
-            efforts = np.array(model.effort_limit, dtype=float)
-            efforts[PROXIMAL_IDX] = args.grip_effort
+        efforts = None if args.grip_effort is None else uniform_grip(model, args.grip_effort)
         self.controller = Controller(
             model,
             args.mode,
@@ -249,10 +247,6 @@ class ControllerService:
     def _tick(
         self, state: JointState, twist_G: np.ndarray, measured: ObjectState | None
     ) -> tuple[JointCommand, ObjectState]:
-        from rollerctl.contact import pose_from_position
-        from rollerctl.controller import JointState as MeasuredJoints
-        from rollerctl.controller import Target
-
         by_name = state.as_dict()
         missing = [n for n in JOINT_NAMES if n not in by_name]
         if missing:

@@ -21,8 +21,9 @@ import pinocchio as pin
 from rollerctl.configurations import coupling_weights, nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.controller import Controller, Diagnostics, JointState, Target
+from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointCommand
-from rollerctl.model import PROXIMAL_IDX, HandModel
+from rollerctl.model import HandModel
 from rollerctl.params import NOMINAL_SPHERE
 from sim.process import targets_from_command
 from sim.scene import ObjectSpec, Scene
@@ -67,10 +68,7 @@ class Lockstep:
         grasp = nominal_grasp(mode, radius_m)
         self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
         model = HandModel()
-        efforts = None
-        if grip_effort is not None:  # one proximal effort limit instead of the grip table
-            efforts = np.array(model.effort_limit, dtype=float)
-            efforts[PROXIMAL_IDX] = grip_effort
+        efforts = None if grip_effort is None else uniform_grip(model, grip_effort)
         self.controller = Controller(
             model, mode, shape=Sphere(radius_m), object_mass_kg=mass_kg, effort_limits=efforts
         )
