@@ -150,7 +150,6 @@ def variants(model: HandModel | None = None, radius: float = NOMINAL_SPHERE.radi
     - VVH at the on-axis pose (ball centred on the X axis, finger 3 just touching).
     """
     model = model or HandModel()
-    vvv = configuration("VVV")
     support3 = {1: ContactType.SOFT, 2: ContactType.SOFT, 3: ContactType.SUPPORT}
     on_axis = nominal_grasp_with(
         "VVH",
@@ -160,7 +159,6 @@ def variants(model: HandModel | None = None, radius: float = NOMINAL_SPHERE.radi
         conditions=("gap1", "gap3", "axial1"),
         fixed={"y": 0.0},
     )
-    del vvv
     return {
         "VVV, finger 3 support": classify(reachable_twists("VVV", model, radius, types=support3)),
         "VVH, ball on the X axis": classify(reachable_twists("VVH", model, radius, grasp=on_axis)),
