@@ -110,9 +110,15 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _rotation(obj: ObjectState) -> np.ndarray:
+def rotation_of(obj: ObjectState) -> np.ndarray:
+    """Rotation matrix (in G) of an object state's x-y-z-w quaternion."""
     x, y, z, w = obj.orientation
     return pin.Quaternion(w, x, y, z).normalized().matrix()
+
+
+def angular_rate(first: ObjectState, last: ObjectState, duration_s: float) -> np.ndarray:
+    """Average angular velocity [rad/s] in G between two object states."""
+    return pin.log3(rotation_of(last) @ rotation_of(first).T) / duration_s
 
 
 def measure(segment: Segment, samples: list[tuple[float, ObjectState]], start_G) -> Result:
@@ -129,7 +135,7 @@ def measure(segment: Segment, samples: list[tuple[float, ObjectState]], start_G)
         off[k] = 0.0
         drift = float(np.linalg.norm(off))
     else:
-        rot = pin.log3(_rotation(last) @ _rotation(first).T) / dt
+        rot = angular_rate(first, last, dt)
         achieved = float(rot[k - 3])
         drift = float(np.linalg.norm(p1 - p0))
     error = 100.0 * (achieved - commanded) / commanded
@@ -171,7 +177,7 @@ def fig5_summary(results: list[Result], radius_m: float, roller_radius_m: float)
     r1 = radius_m * abs(up.mean_position_G[1]) / (radius_m + roller_radius_m)
     r2 = radius_m * abs(down.mean_position_G[1]) / (radius_m + roller_radius_m)
     dz = float(up.last.position[2] - up.first.position[2])
-    net = pin.log3(_rotation(steps[3].last) @ _rotation(steps[0].first).T)
+    net = angular_rate(steps[0].first, steps[3].last, 1.0)
     back = np.subtract(steps[3].last.position, steps[0].first.position)
     return {
         "R1_mm": 1e3 * r1,

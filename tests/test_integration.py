@@ -14,10 +14,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
-from rollerctl.demo import Processes, free_port
+from rollerctl.demo import Processes, angular_rate, free_port
 from rollerctl.messages import JointState, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,
@@ -72,16 +71,6 @@ class System:
         """Stop everything."""
         self.session.close()
         self.procs.__exit__(None, None, None)
-
-
-def _rot(o: ObjectState) -> np.ndarray:
-    x, y, z, w = o.orientation
-    return pin.Quaternion(w, x, y, z).normalized().matrix()
-
-
-def angular_rate(first: ObjectState, last: ObjectState, duration_s: float) -> np.ndarray:
-    """Average angular velocity [rad/s] in G between two ground-truth samples."""
-    return pin.log3(_rot(last) @ _rot(first).T) / duration_s
 
 
 @pytest.fixture(scope="module")
