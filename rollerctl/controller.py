@@ -122,6 +122,18 @@ class ControllerSettings:
     open_proximal_rad: float = math.radians(-25.0)  # unused fingers open to here
     open_rate_rad_s: float = 1.0
     preload_rad: float = math.radians(1.0)  # proximal target pressed into the object
+    #: A pressing finger the object moves toward (along its contact normal, the commanded
+    #: twist) while it moves away from an opposite one yields: its preload goes, fully at
+    #: this speed (the smaller of the two), and its effort limit
+    #: rises by ``yield_effort_gain`` so that it tracks its (retreating) target while the
+    #: other fingers' saturated efforts squeeze. Two current-limited fingers both pressed
+    #: past saturation hold the object still whatever their targets do, and off-centre,
+    #: where their levers differ, let it drift until one reaches its target: one side must
+    #: hold the position, the other the force.
+    yield_speed_m_s: float = 0.002
+    yield_deadband_m_s: float = 0.0005  # ... beyond this approach speed
+    yield_effort_gain: float = 1.0
+    opposed_cos: float = -0.5  # two contacts are opposite when their normals' cosine is below
     #: Position targets integrate the commanded rates (the reference), kept within this band
     #: of the measured angle so that a blocked joint cannot wind its reference up.
     reference_band_rad: float = math.radians(2.5)
@@ -1038,6 +1050,35 @@ def _press_preload(roles: dict[int, Role], preload_rad: float) -> np.ndarray:
     return cached[1]
 
 
+def _approach_speeds(
+    problem: QPProblem, nu: np.ndarray, centre_G: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per finger: the speed [m/s] at which the object moves toward its roller, and the normal.
+
+    The speed is along the contact normal, for the twist ``nu`` (G, about ``centre_G``); the
+    normal (3, 3) is the unit normal from the roller into the object in G. A finger without
+    a contact this tick has speed 0 and normal 0.
+    """
+    data = problem.contact_data
+    if isinstance(data, dict):
+        cs = list(data.values())
+        fingers = [c.finger for c in cs]
+        obj = np.array([c.object_point_G for c in cs]).reshape(-1, 3)
+        normal = np.array([c.normal_G for c in cs]).reshape(-1, 3)
+    else:
+        fingers, _, obj, normal, _, _ = data
+        obj = np.asarray(obj, dtype=float).reshape(-1, 3)
+        normal = np.asarray(normal, dtype=float).reshape(-1, 3)
+    speeds = np.zeros(3)
+    normals = np.zeros((3, 3))
+    if len(fingers):
+        rows = np.asarray(fingers) - 1
+        v_point = nu[:3] + np.cross(nu[3:], obj - centre_G)
+        speeds[rows] = -np.einsum("ij,ij->i", normal, v_point)
+        normals[rows] = normal
+    return speeds, normals
+
+
 #: Rows of :func:`roller_kinematics` per tuple of fingers.
 _FINGER_ROWS = {
     fs: np.array([i - 1 for i in fs])
@@ -1127,6 +1168,7 @@ class Controller:
         self._last_problem: QPProblem | None = None
         self.last_problem: QPProblem | None = None
         self._reference: np.ndarray | None = None  # integrated joint reference [rad]
+        self._yielding = np.zeros(3)  # per proximal: 0 presses, 1 yields (see _command)
 
     @property
     def object_pose_G(self) -> pin.SE3:
@@ -1139,6 +1181,7 @@ class Controller:
         if configuration_name is not None:
             self.active = self.goal = configuration(configuration_name).name
         self._last_problem = None
+        self._yielding = np.zeros(3)
         self._reference = None
 
     def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
@@ -1259,7 +1302,7 @@ class Controller:
             self._span_m = 0.0
         q_dot = x[:N_Q]
         nu = x[N_Q:]
-        command = self._command(theta, q_dot, problem, dt)
+        command = self._command(theta, q_dot, nu, problem, dt)
         diag = Diagnostics(
             twist=nu.copy(),
             remainder=twist_d - nu,
@@ -1338,7 +1381,7 @@ class Controller:
         return (1.0 if reached else _clamp(progress, 0.0, 0.999)), reached
 
     def _command(
-        self, theta: np.ndarray, q_dot: np.ndarray, problem: QPProblem, dt: float
+        self, theta: np.ndarray, q_dot: np.ndarray, nu: np.ndarray, problem: QPProblem, dt: float
     ) -> Command:
         # The reference integrates the commanded rates, so that a finger that must yield
         # gets a target behind it (re-anchoring on the measured angle every tick would leave
@@ -1354,13 +1397,35 @@ class Controller:
         # reference exactly, so that it meets the object with its reference on the contact
         # (a preload while approaching would leave the reference a preload behind it).
         press = _press_preload(problem.roles, s.preload_rad)
+        effort = self.effort_limits
+        # Which pressing finger yields: the one the object moves toward. Where the object
+        # moves along the normals of none (at rest, a motion along the contacts) the last
+        # choice stands, so that the object stays where the yielding finger holds it; a
+        # decisive motion toward or away from a finger switches at once.
+        pressing = press > 0
+        if pressing.any():
+            approach, normals = _approach_speeds(problem, nu, self.odometry.pose_G.translation)
+            beyond = np.abs(approach) - s.yield_deadband_m_s
+            decisive = float(np.max(beyond, where=pressing, initial=0.0))
+            if decisive > 0.0:
+                # A finger yields only as fast as the object leaves a finger opposite it
+                # (that one pushes): fingers that are not opposed squeeze as before.
+                opposed = (normals @ normals.T < s.opposed_cos) & pressing[None, :]
+                leaving = np.max(np.where(opposed, -approach[None, :], -np.inf), axis=1)
+                speed = np.minimum(approach, leaving) - s.yield_deadband_m_s
+                target = np.clip(speed / s.yield_speed_m_s, 0.0, 1.0)
+                blend = min(1.0, decisive / s.yield_speed_m_s)
+                self._yielding += blend * (target - self._yielding)
+        self._yielding *= pressing
+        press = press * (1.0 - self._yielding)
+        effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * self._yielding
         position[PROXIMAL_IDX] += press * problem.proximal_closing
         np.minimum(
             np.maximum(position, self.model.lower_rad, out=position),
             self.model.upper_rad,
             out=position,
         )
-        return Command(position, q_dot.copy(), self.effort_limits)
+        return Command(position, q_dot.copy(), effort)
 
     @property
     def effort_limits(self) -> np.ndarray:

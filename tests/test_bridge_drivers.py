@@ -181,6 +181,9 @@ def test_xm430_port_vanishes_and_returns(dxl):
 def test_mcu_command_scaling_and_encoder(mcu):
     """Pivot angles and roller rates reach the firmware in mrad; counts come back as radians."""
     emu, driver = mcu
+    t0 = time.monotonic()  # the host zeroes the encoders on its first telemetry: at rest
+    while not driver.read() and time.monotonic() - t0 < 1.0:
+        time.sleep(0.002)
     t0 = time.monotonic()
     while time.monotonic() - t0 < 0.3:
         driver.write({"pivot_1": JointTarget(0.75, 0, 0), "roller_2": JointTarget(0, 2.0, 0)})
@@ -191,8 +194,16 @@ def test_mcu_command_scaling_and_encoder(mcu):
     assert firmware["roller_cmd_mrad_s"] == [0, -2000, 0]
     assert state["pivot_1"].position_rad == pytest.approx(0.75)
     assert state["roller_2"].velocity_rad_s == pytest.approx(2.0)
-    expected = -firmware["counts"][1] / 1200 * 2 * math.pi
-    assert state["roller_2"].position_rad == pytest.approx(expected, abs=0.1)
+    # Stopped, the counts stand still: the host's angle and the firmware's count compare
+    # at the same instant (while turning, the firmware counts on between the two reads).
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.1:
+        driver.write({"pivot_1": JointTarget(0.75, 0, 0), "roller_2": JointTarget(0, 0.0, 0)})
+        state = driver.read()
+        time.sleep(0.004)
+    assert state["roller_2"].velocity_rad_s == 0.0
+    expected = -emu.command("state")["counts"][1] / 1200 * 2 * math.pi
+    assert state["roller_2"].position_rad == pytest.approx(expected, abs=2 * math.pi / 1200)
     assert state["roller_2"].position_rad > 0.3
 
 

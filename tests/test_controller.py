@@ -268,6 +268,66 @@ def test_command_presses_proximals_into_the_object(model, grasps):
         assert p.proximal_closing[k] * (normal @ p.drive_J[4 * k : 4 * k + 3, j]) > 0
 
 
+def _press_and_effort(ctl: Controller, cmd, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per finger: the preload [rad] in the proximal target (inward) and the effort limit.
+
+    The target's reference integrates the rates from the measured angle: after k ticks it
+    is k·θ̇·dt (≤ 3e-4 rad here) off ``theta``, which is the tolerance of PRESS_TOL_RAD.
+    """
+    p = ctl.last_problem
+    j = np.array([0, 3, 6])
+    press = (cmd.position_rad[j] - (theta[j] + cmd.velocity_rad_s[j] * DT)) * p.proximal_closing
+    return press, cmd.effort[j]
+
+
+PRESS_TOL_RAD = 3e-4  # vs a 1.7e-2 rad preload
+
+
+def test_the_finger_the_object_moves_toward_yields(model, grasps):
+    """HHx T_X +: finger 2 drops its preload and may push harder; finger 1 presses; it sticks.
+
+    Two saturated current-limited fingers hold the ball still whatever their targets do; the
+    one the ball moves toward must hold the position (below saturation) instead.
+    """
+    g = grasps["HHx"]
+    ctl = Controller(model, "HHx")
+    grip = ctl.effort_limits[[0, 3, 6]]
+    rest = JointState(g.q, np.zeros(N_Q))
+    cmd, _ = ctl.step(rest, Target(np.zeros(6), "HHx"), DT)
+    press, effort = _press_and_effort(ctl, cmd, g.q)
+    assert press[:2] == pytest.approx([ctl.settings.preload_rad] * 2, abs=PRESS_TOL_RAD)
+    assert effort == pytest.approx(grip)
+
+    for sign, pusher, yielder in ((+1, 0, 1), (-1, 1, 0)):
+        twist = np.array([sign * 0.01, 0, 0, 0, 0, 0])
+        cmd, _ = ctl.step(rest, Target(twist, "HHx"), DT)
+        press, effort = _press_and_effort(ctl, cmd, g.q)
+        assert press[pusher] == pytest.approx(ctl.settings.preload_rad, abs=PRESS_TOL_RAD)
+        assert abs(press[yielder]) < PRESS_TOL_RAD
+        assert effort[pusher] == pytest.approx(grip[pusher])
+        assert effort[yielder] == pytest.approx(2.0 * grip[yielder])
+        # At rest the choice stands: the ball stays where the yielding finger holds it.
+        cmd, _ = ctl.step(rest, Target(np.zeros(6), "HHx"), DT)
+        press, _ = _press_and_effort(ctl, cmd, g.q)
+        assert abs(press[yielder]) < PRESS_TOL_RAD
+        assert press[pusher] == pytest.approx(ctl.settings.preload_rad, abs=PRESS_TOL_RAD)
+
+
+def test_fingers_that_are_not_opposite_do_not_yield(model, grasps):
+    """VVV T_Y toward finger 3: its neighbours are at right angles, every finger presses."""
+    g = grasps["VVV"]
+    ctl = Controller(model, "VVV")
+    for sign in (+1, -1):
+        cmd, _ = ctl.step(
+            JointState(g.q, np.zeros(N_Q)),
+            Target(np.array([0, sign * 0.01, 0, 0, 0, 0]), "VVV"),
+            DT,
+        )
+        press, effort = _press_and_effort(ctl, cmd, g.q)
+        assert press == pytest.approx([ctl.settings.preload_rad] * 3, abs=PRESS_TOL_RAD)
+        assert effort == pytest.approx(ctl.effort_limits[[0, 3, 6]])
+
+
 def test_fast_assembly_equals_the_plain_one(model, grasps):
     """The vectorised build_problem equals the per-contact build_problem_plain, every pair."""
     from rollerctl.controller import build_problem_plain

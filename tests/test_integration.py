@@ -73,7 +73,7 @@ class System:
         self.procs.__exit__(None, None, None)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="class")
 def vvv(tmp_path_factory) -> Iterator[System]:
     system = System(tmp_path_factory.mktemp("vvv"))
     try:
@@ -82,74 +82,74 @@ def vvv(tmp_path_factory) -> Iterator[System]:
         system.close()
 
 
-def test_vvv_rz_tracked_with_small_centre_drift(vvv: System) -> None:
-    """VVV R_Z at 0.5 rad/s for 4 s: achieved within 10 %, centre drift < 1 mm.
-
-    (The issue asks 15 % and 5 mm; measured: 0.5 % and 0.06 mm. The margin is for a loaded
-    machine: rates are measured in wall time, and a sim that falls behind real time moves
-    the ball less per wall second.)
-    """
-    first, last = vvv.drive((0, 0, 0), (0, 0, 0.5), 4.0)
-    dt = last.stamp - first.stamp
-    w = angular_rate(first, last, dt)
-    drift_mm = 1e3 * np.linalg.norm(np.subtract(last.position, first.position))
-    print(f"VVV R_Z achieved {w[2]:.3f} rad/s (cmd 0.5), drift {drift_mm:.2f} mm")
-    assert abs(w[2] - 0.5) / 0.5 < 0.10
-    assert drift_mm < 1.0
-
-
-def test_watchdog_stops_motion_when_commands_stop(vvv: System) -> None:
-    """No cmd/twist for > 0.2 s: the ball stops turning (zero twist), grasp held."""
-    vvv.drive((0, 0, 0), (0, 0, 0.5), 1.0)
-    time.sleep(0.6)  # watchdog 0.2 s + settling
-    first = vvv.truth.get()
-    time.sleep(1.0)
-    last = vvv.truth.get()
-    w = angular_rate(first, last, last.stamp - first.stamp)
-    assert abs(w[2]) < 0.03
-    status = vvv.controller_status()
-    assert status is not None and status.counters["stale_twist_ticks"] > 0
-
-
-def test_vvv_ty_tracked(vvv: System) -> None:
-    """VVV T_Y at 10 mm/s for 2 s: achieved within 10 % (the issue: 25 %; measured 0.8 %)."""
-    first, last = vvv.drive((0, 0.01, 0), (0, 0, 0), 2.0)
-    vy = (last.position[1] - first.position[1]) / (last.stamp - first.stamp)
-    print(f"VVV T_Y achieved {1e3 * vy:.2f} mm/s (cmd 10)")
-    vvv.drive((0, -0.01, 0), (0, 0, 0), 2.0)
-    assert abs(vy - 0.01) / 0.01 < 0.10
-
-
 def _send_raw(system: System, key: str, payload: bytes) -> None:
     system.session.put(key, payload)
 
 
-def test_bad_inputs_are_rejected_and_counted_while_the_grasp_holds(vvv: System) -> None:
-    """Malformed JSON, wrong lengths, NaN, absurd magnitudes and unknown modes: counted, held."""
-    before = vvv.truth.get()
-    bad = [
-        (vvv.keys.cmd_twist, b"{not json"),
-        (vvv.keys.cmd_twist, json.dumps({"linear": [0, 0], "angular": [0, 0, 0]}).encode()),
-        (vvv.keys.cmd_twist, b'{"linear":[NaN,0,0],"angular":[0,0,0]}'),
-        (vvv.keys.cmd_twist, json.dumps({"linear": [50, 0, 0], "angular": [0, 0, 0]}).encode()),
-        (vvv.keys.cmd_mode, json.dumps({"mode": "XYZ"}).encode()),
-        (vvv.keys.cmd_mode, b"\xff\xfe"),
-    ]
-    for _ in range(3):
-        for key, payload in bad:
-            _send_raw(vvv, key, payload)
-            time.sleep(0.01)
-    time.sleep(1.5)  # two status periods
-    status = vvv.controller_status()
-    assert status is not None
-    rejected = {k: v for k, v in status.counters.items() if k.startswith("rejected_")}
-    assert sum(rejected.values()) >= 3 * len(bad)
-    assert rejected.get("rejected_unknown_mode", 0) >= 3
-    assert rejected.get("rejected_malformed_json", 0) >= 3
-    assert "mode VVV" in status.detail
-    after = vvv.truth.get()
-    assert np.linalg.norm(np.subtract(after.position, before.position)) < 0.002
-    assert vvv.procs.dead() == []
+class TestOneVVVSystem:
+    """VVV tests sharing one sim + controller (stopped before the other tests start)."""
+
+    def test_vvv_rz_tracked_with_small_centre_drift(self, vvv: System) -> None:
+        """VVV R_Z at 0.5 rad/s for 4 s: achieved within 10 %, centre drift < 1 mm.
+
+        (The issue asks 15 % and 5 mm; measured: 0.5 % and 0.06 mm. The margin is for a loaded
+        machine: rates are measured in wall time, and a sim that falls behind real time moves
+        the ball less per wall second.)
+        """
+        first, last = vvv.drive((0, 0, 0), (0, 0, 0.5), 4.0)
+        dt = last.stamp - first.stamp
+        w = angular_rate(first, last, dt)
+        drift_mm = 1e3 * np.linalg.norm(np.subtract(last.position, first.position))
+        print(f"VVV R_Z achieved {w[2]:.3f} rad/s (cmd 0.5), drift {drift_mm:.2f} mm")
+        assert abs(w[2] - 0.5) / 0.5 < 0.10
+        assert drift_mm < 1.0
+
+    def test_watchdog_stops_motion_when_commands_stop(self, vvv: System) -> None:
+        """No cmd/twist for > 0.2 s: the ball stops turning (zero twist), grasp held."""
+        vvv.drive((0, 0, 0), (0, 0, 0.5), 1.0)
+        time.sleep(0.6)  # watchdog 0.2 s + settling
+        first = vvv.truth.get()
+        time.sleep(1.0)
+        last = vvv.truth.get()
+        w = angular_rate(first, last, last.stamp - first.stamp)
+        assert abs(w[2]) < 0.03
+        status = vvv.controller_status()
+        assert status is not None and status.counters["stale_twist_ticks"] > 0
+
+    def test_vvv_ty_tracked(self, vvv: System) -> None:
+        """VVV T_Y at 10 mm/s for 2 s: achieved within 10 % (the issue: 25 %; measured 0.8 %)."""
+        first, last = vvv.drive((0, 0.01, 0), (0, 0, 0), 2.0)
+        vy = (last.position[1] - first.position[1]) / (last.stamp - first.stamp)
+        print(f"VVV T_Y achieved {1e3 * vy:.2f} mm/s (cmd 10)")
+        vvv.drive((0, -0.01, 0), (0, 0, 0), 2.0)
+        assert abs(vy - 0.01) / 0.01 < 0.10
+
+    def test_bad_inputs_are_rejected_and_counted_while_the_grasp_holds(self, vvv: System) -> None:
+        """Malformed JSON, wrong lengths, NaN, absurd sizes and unknown modes: counted, held."""
+        before = vvv.truth.get()
+        bad = [
+            (vvv.keys.cmd_twist, b"{not json"),
+            (vvv.keys.cmd_twist, json.dumps({"linear": [0, 0], "angular": [0, 0, 0]}).encode()),
+            (vvv.keys.cmd_twist, b'{"linear":[NaN,0,0],"angular":[0,0,0]}'),
+            (vvv.keys.cmd_twist, json.dumps({"linear": [50, 0, 0], "angular": [0, 0, 0]}).encode()),
+            (vvv.keys.cmd_mode, json.dumps({"mode": "XYZ"}).encode()),
+            (vvv.keys.cmd_mode, b"\xff\xfe"),
+        ]
+        for _ in range(3):
+            for key, payload in bad:
+                _send_raw(vvv, key, payload)
+                time.sleep(0.01)
+        time.sleep(1.5)  # two status periods
+        status = vvv.controller_status()
+        assert status is not None
+        rejected = {k: v for k, v in status.counters.items() if k.startswith("rejected_")}
+        assert sum(rejected.values()) >= 3 * len(bad)
+        assert rejected.get("rejected_unknown_mode", 0) >= 3
+        assert rejected.get("rejected_malformed_json", 0) >= 3
+        assert "mode VVV" in status.detail
+        after = vvv.truth.get()
+        assert np.linalg.norm(np.subtract(after.position, before.position)) < 0.002
+        assert vvv.procs.dead() == []
 
 
 def test_sigterm_stops_each_process_with_rollers_stopped(tmp_path: Path) -> None:

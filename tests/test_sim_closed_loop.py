@@ -46,6 +46,24 @@ def test_pure_motion_tracked_in_physics(mode: str, axis: str, value: float, tole
     assert np.linalg.norm(trace.estimate_G[-1] - trace.position_G[-1]) < 1e-3
 
 
+def test_hhx_tx_starts_at_once_and_the_ball_stays_where_it_stops():
+    """HHx T_X, both ways: moving within 0.1 s, 1 s at the commanded speed, then held still.
+
+    (With both fingers pressed past saturation the ball used to wait ~0.15 s for the
+    trailing finger's target to use up its preload, and off-centre, where the levers
+    differ, ran on by a millimetre once stopped.)
+    """
+    loop = Lockstep("HHx")
+    loop.run(np.zeros(6), 0.2)
+    for sign in (+1, -1):
+        trace = loop.run(_unit("TX", sign * V), 1.0)
+        x = np.array(trace.position_G)[:, 0]
+        assert sign * (x[50] - x[0]) > 0.6e-3  # 0.1 s at 10 mm/s: 1 mm
+        assert trace.average_twist()[0] == pytest.approx(sign * V, rel=0.05)
+        rest = loop.run(np.zeros(6), 0.5)
+        assert rest.drift_m() < 0.2e-3
+
+
 def test_vvh_tz_rolls_with_rx_about_the_effective_radius():
     """VVH T_Z: the ball rolls up the vertical rollers, R_X ≈ T_Z / R_eff (Fig. 5 coupling)."""
     loop = Lockstep("VVH")
