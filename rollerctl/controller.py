@@ -1052,31 +1052,59 @@ def _press_preload(roles: dict[int, Role], preload_rad: float) -> np.ndarray:
 
 def _approach_speeds(
     problem: QPProblem, nu: np.ndarray, centre_G: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[list[float], list[tuple[float, float, float] | None]]:
     """Per finger: the speed [m/s] at which the object moves toward its roller, and the normal.
 
     The speed is along the contact normal, for the twist ``nu`` (G, about ``centre_G``); the
-    normal (3, 3) is the unit normal from the roller into the object in G. A finger without
-    a contact this tick has speed 0 and normal 0.
+    normal is the unit normal from the roller into the object in G. A finger without a
+    contact this tick has speed 0 and normal None. (Plain floats: three contacts.)
     """
     data = problem.contact_data
     if isinstance(data, dict):
-        cs = list(data.values())
-        fingers = [c.finger for c in cs]
-        obj = np.array([c.object_point_G for c in cs]).reshape(-1, 3)
-        normal = np.array([c.normal_G for c in cs]).reshape(-1, 3)
+        items = [(c.finger, c.object_point_G, c.normal_G) for c in data.values()]
     else:
         fingers, _, obj, normal, _, _ = data
-        obj = np.asarray(obj, dtype=float).reshape(-1, 3)
-        normal = np.asarray(normal, dtype=float).reshape(-1, 3)
-    speeds = np.zeros(3)
-    normals = np.zeros((3, 3))
-    if len(fingers):
-        rows = np.asarray(fingers) - 1
-        v_point = nu[:3] + np.cross(nu[3:], obj - centre_G)
-        speeds[rows] = -np.einsum("ij,ij->i", normal, v_point)
-        normals[rows] = normal
+        items = list(zip(fingers, obj, normal, strict=True))
+    vx, vy, vz, wx, wy, wz = nu.tolist()
+    cx, cy, cz = centre_G.tolist()
+    speeds = [0.0, 0.0, 0.0]
+    normals: list[tuple[float, float, float] | None] = [None, None, None]
+    for i, o, n in items:
+        dx, dy, dz = float(o[0]) - cx, float(o[1]) - cy, float(o[2]) - cz
+        nx, ny, nz = float(n[0]), float(n[1]), float(n[2])
+        ux, uy, uz = vx + wy * dz - wz * dy, vy + wz * dx - wx * dz, vz + wx * dy - wy * dx
+        speeds[i - 1] = -(nx * ux + ny * uy + nz * uz)
+        normals[i - 1] = (nx, ny, nz)
     return speeds, normals
+
+
+def _yield_targets(
+    speeds: list[float],
+    normals: list[tuple[float, float, float] | None],
+    pressing: list[bool],
+    settings: ControllerSettings,
+) -> list[float]:
+    """Per finger, how much it yields (0..1): as fast as the object leaves an opposite finger.
+
+    A pressing finger the object moves toward yields only as fast as the object moves away
+    from a finger opposite it (that one pushes); fingers that are not opposed squeeze.
+    """
+    s = settings
+    targets = [0.0, 0.0, 0.0]
+    for i in range(3):
+        ni = normals[i]
+        if not pressing[i] or ni is None:
+            continue
+        leaving = -math.inf
+        for j in range(3):
+            nj = normals[j]
+            if j == i or not pressing[j] or nj is None:
+                continue
+            if ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2] < s.opposed_cos:
+                leaving = max(leaving, -speeds[j])
+        speed = min(speeds[i], leaving) - s.yield_deadband_m_s
+        targets[i] = _clamp(speed / s.yield_speed_m_s, 0.0, 1.0)
+    return targets
 
 
 #: Rows of :func:`roller_kinematics` per tuple of fingers.
@@ -1168,7 +1196,7 @@ class Controller:
         self._last_problem: QPProblem | None = None
         self.last_problem: QPProblem | None = None
         self._reference: np.ndarray | None = None  # integrated joint reference [rad]
-        self._yielding = np.zeros(3)  # per proximal: 0 presses, 1 yields (see _command)
+        self._yielding = [0.0, 0.0, 0.0]  # per proximal: 0 presses, 1 yields (see _command)
 
     @property
     def object_pose_G(self) -> pin.SE3:
@@ -1181,7 +1209,7 @@ class Controller:
         if configuration_name is not None:
             self.active = self.goal = configuration(configuration_name).name
         self._last_problem = None
-        self._yielding = np.zeros(3)
+        self._yielding = [0.0, 0.0, 0.0]
         self._reference = None
 
     def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
@@ -1402,23 +1430,22 @@ class Controller:
         # moves along the normals of none (at rest, a motion along the contacts) the last
         # choice stands, so that the object stays where the yielding finger holds it; a
         # decisive motion toward or away from a finger switches at once.
-        pressing = press > 0
-        if pressing.any():
-            approach, normals = _approach_speeds(problem, nu, self.odometry.pose_G.translation)
-            beyond = np.abs(approach) - s.yield_deadband_m_s
-            decisive = float(np.max(beyond, where=pressing, initial=0.0))
+        pressing = [p > 0.0 for p in press.tolist()]
+        y = self._yielding
+        if any(pressing):
+            speeds, normals = _approach_speeds(problem, nu, self.odometry.pose_G.translation)
+            decisive = max(abs(v) for v, on in zip(speeds, pressing, strict=True) if on)
+            decisive -= s.yield_deadband_m_s
             if decisive > 0.0:
-                # A finger yields only as fast as the object leaves a finger opposite it
-                # (that one pushes): fingers that are not opposed squeeze as before.
-                opposed = (normals @ normals.T < s.opposed_cos) & pressing[None, :]
-                leaving = np.max(np.where(opposed, -approach[None, :], -np.inf), axis=1)
-                speed = np.minimum(approach, leaving) - s.yield_deadband_m_s
-                target = np.clip(speed / s.yield_speed_m_s, 0.0, 1.0)
                 blend = min(1.0, decisive / s.yield_speed_m_s)
-                self._yielding += blend * (target - self._yielding)
-        self._yielding *= pressing
-        press = press * (1.0 - self._yielding)
-        effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * self._yielding
+                targets = _yield_targets(speeds, normals, pressing, s)
+                y = [yi + blend * (ti - yi) for yi, ti in zip(y, targets, strict=True)]
+        y = [yi if on else 0.0 for yi, on in zip(y, pressing, strict=True)]
+        self._yielding = y
+        if any(y):
+            yielding = np.array(y)
+            press = press * (1.0 - yielding)
+            effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * yielding
         position[PROXIMAL_IDX] += press * problem.proximal_closing
         np.minimum(
             np.maximum(position, self.model.lower_rad, out=position),
