@@ -1083,28 +1083,32 @@ def _yield_targets(
     normals: list[tuple[float, float, float] | None],
     pressing: list[bool],
     settings: ControllerSettings,
-) -> list[float]:
-    """Per finger, how much it yields (0..1): as fast as the object leaves an opposite finger.
+) -> tuple[list[float], float]:
+    """Per finger, how much it yields (0..1), and how decisive [m/s] the motion is for that.
 
-    A pressing finger the object moves toward yields only as fast as the object moves away
-    from a finger opposite it (that one pushes); fingers that are not opposed squeeze.
+    A pressing finger yields as fast as the object moves toward it *and* away from a finger
+    opposite it (that one pushes). The decisiveness is the largest such speed beyond the
+    deadband: a motion toward (or away from) both fingers of an opposed pair, or along the
+    normals of none, decides nothing.
     """
     s = settings
     targets = [0.0, 0.0, 0.0]
+    decisive = -math.inf
     for i in range(3):
         ni = normals[i]
         if not pressing[i] or ni is None:
             continue
-        leaving = -math.inf
+        best = -math.inf
         for j in range(3):
             nj = normals[j]
             if j == i or not pressing[j] or nj is None:
                 continue
             if ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2] < s.opposed_cos:
-                leaving = max(leaving, -speeds[j])
-        speed = min(speeds[i], leaving) - s.yield_deadband_m_s
+                best = max(best, min(speeds[i], -speeds[j]))
+        speed = best - s.yield_deadband_m_s
+        decisive = max(decisive, speed)
         targets[i] = _clamp(speed / s.yield_speed_m_s, 0.0, 1.0)
-    return targets
+    return targets, decisive
 
 
 #: Rows of :func:`roller_kinematics` per tuple of fingers.
@@ -1426,19 +1430,17 @@ class Controller:
         # (a preload while approaching would leave the reference a preload behind it).
         press = _press_preload(problem.roles, s.preload_rad)
         effort = self.effort_limits
-        # Which pressing finger yields: the one the object moves toward. Where the object
-        # moves along the normals of none (at rest, a motion along the contacts) the last
-        # choice stands, so that the object stays where the yielding finger holds it; a
-        # decisive motion toward or away from a finger switches at once.
+        # Which pressing finger yields: the one the object moves toward, away from the
+        # finger opposite. Where no motion decides it (at rest, R_Y, T_Z between the
+        # fingers) the last choice stands, so that the object stays where the yielding
+        # finger holds it; a decisive motion switches at once.
         pressing = [p > 0.0 for p in press.tolist()]
         y = self._yielding
         if any(pressing):
             speeds, normals = _approach_speeds(problem, nu, self.odometry.pose_G.translation)
-            decisive = max(abs(v) for v, on in zip(speeds, pressing, strict=True) if on)
-            decisive -= s.yield_deadband_m_s
+            targets, decisive = _yield_targets(speeds, normals, pressing, s)
             if decisive > 0.0:
                 blend = min(1.0, decisive / s.yield_speed_m_s)
-                targets = _yield_targets(speeds, normals, pressing, s)
                 y = [yi + blend * (ti - yi) for yi, ti in zip(y, targets, strict=True)]
         y = [yi if on else 0.0 for yi, on in zip(y, pressing, strict=True)]
         self._yielding = y

@@ -47,7 +47,7 @@ def test_pure_motion_tracked_in_physics(mode: str, axis: str, value: float, tole
 
 
 def test_hhx_tx_starts_at_once_and_the_ball_stays_where_it_stops():
-    """HHx T_X, both ways: moving within 0.1 s, 1 s at the commanded speed, then held still.
+    """HHx T_X both ways, then T_Z: moving within 0.1 s, on speed, held still, no wandering.
 
     (With both fingers pressed past saturation the ball used to wait ~0.15 s for the
     trailing finger's target to use up its preload, and off-centre, where the levers
@@ -62,6 +62,11 @@ def test_hhx_tx_starts_at_once_and_the_ball_stays_where_it_stops():
         assert trace.average_twist()[0] == pytest.approx(sign * V, rel=0.05)
         rest = loop.run(np.zeros(6), 0.5)
         assert rest.drift_m() < 0.2e-3
+    # T_Z between the fingers decides nothing: the finger that holds the position keeps it,
+    # and the ball does not wander along X (it did by 0.8 mm, both fingers saturated).
+    for sign in (+1, -1):
+        trace = loop.run(_unit("TZ", sign * V), 1.0)
+        assert abs(trace.position_G[-1][0] - trace.position_G[0][0]) < 0.3e-3
 
 
 def test_vvh_tz_rolls_with_rx_about_the_effective_radius():
