@@ -1424,7 +1424,6 @@ class Controller:
         ref = theta if self._reference is None else self._reference
         ref = np.minimum(np.maximum(ref + q_dot * dt, theta - band), theta + band)
         self._reference = ref
-        position = ref.copy()
         # Fingers in contact press into the object. A joining finger does not: it tracks its
         # reference exactly, so that it meets the object with its reference on the contact
         # (a preload while approaching would leave the reference a preload behind it).
@@ -1443,7 +1442,14 @@ class Controller:
                 blend = min(1.0, decisive / s.yield_speed_m_s)
                 y = [yi + blend * (ti - yi) for yi, ti in zip(y, targets, strict=True)]
         y = [yi if on else 0.0 for yi, on in zip(y, pressing, strict=True)]
+        # A finger that starts to yield holds where it is: its reference, which led it while
+        # it pushed, is re-anchored on the measurement (else it pushes on for a moment).
+        for k, (y_new, y_old) in enumerate(zip(y, self._yielding, strict=True)):
+            if y_new > y_old:
+                j = PROXIMAL_IDX[k]
+                ref[j] += (y_new - y_old) * (theta[j] + q_dot[j] * dt - ref[j])
         self._yielding = y
+        position = ref.copy()
         if any(y):
             yielding = np.array(y)
             press = press * (1.0 - yielding)

@@ -58,8 +58,8 @@ def test_hhx_tx_starts_at_once_and_the_ball_stays_where_it_stops():
     for sign in (+1, -1):
         trace = loop.run(_unit("TX", sign * V), 1.0)
         x = np.array(trace.position_G)[:, 0]
-        assert sign * (x[50] - x[0]) > 0.6e-3  # 0.1 s at 10 mm/s: 1 mm
-        assert trace.average_twist()[0] == pytest.approx(sign * V, rel=0.05)
+        assert sign * (x[50] - x[0]) > 0.8e-3  # 0.1 s at 10 mm/s: 1 mm
+        assert trace.average_twist()[0] == pytest.approx(sign * V, rel=0.03)
         rest = loop.run(np.zeros(6), 0.5)
         assert rest.drift_m() < 0.2e-3
     # T_Z between the fingers decides nothing: the finger that holds the position keeps it,
