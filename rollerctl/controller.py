@@ -124,12 +124,12 @@ class ControllerSettings:
     preload_rad: float = math.radians(1.0)  # proximal target pressed into the object
     #: A pressing finger the object moves toward (along its contact normal, the commanded
     #: twist) while it moves away from an opposite one yields: its preload goes, fully at
-    #: this speed (the smaller of the two), and its effort limit
-    #: rises by ``yield_effort_gain`` so that it tracks its (retreating) target while the
-    #: other fingers' saturated efforts squeeze. Two current-limited fingers both pressed
-    #: past saturation hold the object still whatever their targets do, and off-centre,
-    #: where their levers differ, let it drift until one reaches its target: one side must
-    #: hold the position, the other the force.
+    #: this speed (the smaller of the two), and its effort limit rises by
+    #: ``yield_effort_gain`` so that it tracks its (retreating) target while the opposite
+    #: finger's saturated effort squeezes. Two current-limited fingers both pressed past
+    #: saturation hold the object still whatever their targets do, and off-centre, where
+    #: their levers differ, let it drift until one reaches its target: one side must hold
+    #: the position, the other the force.
     yield_speed_m_s: float = 0.002
     yield_deadband_m_s: float = 0.0005  # ... beyond this approach speed
     yield_effort_gain: float = 1.0
@@ -1429,19 +1429,7 @@ class Controller:
         # (a preload while approaching would leave the reference a preload behind it).
         press = _press_preload(problem.roles, s.preload_rad)
         effort = self.effort_limits
-        # Which pressing finger yields: the one the object moves toward, away from the
-        # finger opposite. Where no motion decides it (at rest, R_Y, T_Z between the
-        # fingers) the last choice stands, so that the object stays where the yielding
-        # finger holds it; a decisive motion switches at once.
-        pressing = [p > 0.0 for p in press.tolist()]
-        y = self._yielding
-        if any(pressing):
-            speeds, normals = _approach_speeds(problem, nu, self.odometry.pose_G.translation)
-            targets, decisive = _yield_targets(speeds, normals, pressing, s)
-            if decisive > 0.0:
-                blend = min(1.0, decisive / s.yield_speed_m_s)
-                y = [yi + blend * (ti - yi) for yi, ti in zip(y, targets, strict=True)]
-        y = [yi if on else 0.0 for yi, on in zip(y, pressing, strict=True)]
+        y = self._update_yielding(press, problem, nu)
         # A finger that starts to yield holds where it is: its reference, which led it while
         # it pushed, is re-anchored on the measurement (else it pushes on for a moment).
         for k, (y_new, y_old) in enumerate(zip(y, self._yielding, strict=True)):
@@ -1461,6 +1449,26 @@ class Controller:
             out=position,
         )
         return Command(position, q_dot.copy(), effort)
+
+    def _update_yielding(
+        self, press: np.ndarray, problem: QPProblem, nu: np.ndarray
+    ) -> list[float]:
+        """How much each proximal yields this tick (0 presses, 1 holds position; 0 if not pressing).
+
+        The pressing finger the object moves toward, away from the finger opposite, yields.
+        Where no motion decides it (at rest, R_Y, T_Z between the fingers) the last choice
+        stands, so that the object stays where the yielding finger holds it; a decisive
+        motion switches at once.
+        """
+        pressing = [p > 0.0 for p in press.tolist()]
+        y = self._yielding
+        if any(pressing):
+            speeds, normals = _approach_speeds(problem, nu, self.odometry.pose_G.translation)
+            targets, decisive = _yield_targets(speeds, normals, pressing, self.settings)
+            if decisive > 0.0:
+                blend = min(1.0, decisive / self.settings.yield_speed_m_s)
+                y = [yi + blend * (ti - yi) for yi, ti in zip(y, targets, strict=True)]
+        return [yi if on else 0.0 for yi, on in zip(y, pressing, strict=True)]
 
     @property
     def effort_limits(self) -> np.ndarray:
