@@ -191,10 +191,11 @@ MOTIONS = [
 
 @pytest.mark.parametrize("mode", sorted({m for m, *_ in MOTIONS}))
 def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> None:
-    """In each configuration, every pure motion of Table II is achieved within 25 %.
+    """In each configuration, every pure motion of Table II is achieved within 15 %.
 
-    (Measured within 1–6 %; the margin covers a loaded machine, where the sim falls behind
-    the wall clock the rates are measured in.)
+    (Measured within 0.1–1 % here, 0.1–6 % with two CPU hogs beside the test except PPx R_X
+    at 9 %: the margin covers a loaded machine, where the sim falls behind the wall clock
+    the rates are measured in.)
     """
     system = System(tmp_path, mode=mode)
     try:
@@ -212,7 +213,7 @@ def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> 
                 achieved = angular_rate(first, last, dt)[k - 3]
                 commanded = ang[k - 3]
             print(f"{mode} {axis}: commanded {commanded}, achieved {achieved:.4f}")
-            assert achieved == pytest.approx(commanded, rel=0.25)
+            assert achieved == pytest.approx(commanded, rel=0.15)
             system.drive([-v for v in lin], [-v for v in ang], duration)  # come back
             assert math.isfinite(achieved)
     finally:
@@ -220,7 +221,11 @@ def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> 
 
 
 def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> None:
-    """`rollerctl demo`: every segment within 35 % of its command, grasp held, outputs."""
+    """`rollerctl demo`: every segment within 25 % of its command, grasp held, outputs.
+
+    (Measured within 0.1–5 %; one run in five showed a 2 s segment at −13 %, which a pause
+    of the demo's own loop past the twist watchdog would explain: the margin is for that.)
+    """
     import subprocess
     import sys
 
@@ -236,7 +241,7 @@ def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> No
     assert {r["mode"] for r in rows} == {"VVV", "HHx", "PPx", "VVH", "HHH"}
     for r in rows:
         assert r["held"], r
-        assert abs(r["error_pct"]) < 35.0, r
+        assert abs(r["error_pct"]) < 25.0, r
     fig5 = json.loads((out / "fig5.json").read_text())
     assert fig5["centre_return_mm"] < 3.0
     assert fig5["net_rx_rad"] == pytest.approx(fig5["predicted_rx_rad"], rel=0.4)
