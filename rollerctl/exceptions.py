@@ -52,3 +52,7 @@ class ValidationError(RollerctlError):
         self.reason = reason
         self.detail = detail
         super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+class NoDisplay(RollerctlError):
+    """A GUI was asked for where there is no display to open it on."""

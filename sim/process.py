@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 from rollerctl.configurations import MODES, nominal_grasp
-from rollerctl.exceptions import RollerctlError
+from rollerctl.exceptions import NoDisplay, RollerctlError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.systemd import SystemdNotifier
@@ -306,7 +306,11 @@ def main(argv: list[str] | None = None) -> int:
     except RollerctlError as error:
         print(f"rollerctl sim: no nominal grasp: {error}", file=sys.stderr)
         return 2
-    scene = Scene(ObjectSpec.sphere(args.radius, args.mass, args.friction), gui=args.gui)
+    try:
+        scene = Scene(ObjectSpec.sphere(args.radius, args.mass, args.friction), gui=args.gui)
+    except NoDisplay as error:
+        print(f"rollerctl sim: {error}", file=sys.stderr)
+        return 2
     try:
         fingers = scene.close_on_object(
             grasp.q_by_name,

@@ -42,12 +42,14 @@ Objects are built by :data:`OBJECT_BUILDERS` (sphere; box and cylinder plug in t
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 import pybullet
 
+from rollerctl.exceptions import NoDisplay
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE, limits_of
 from rollerctl.urdf import URDF_PATH
 
@@ -196,6 +198,9 @@ class Scene:
         contact: Contact parameters (combined roller-object values).
         gui: Open PyBullet's GUI instead of DIRECT.
         timestep_s: Physics timestep (≤ 1 ms).
+
+    Raises:
+        NoDisplay: ``gui`` without a display.
     """
 
     def __init__(
@@ -215,6 +220,9 @@ class Scene:
         self.contact = ContactParams() if contact is None else contact
         self.timestep_s = float(timestep_s)
         self.time_s = 0.0
+        if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            # PyBullet's GUI would exit the whole process from C ("cannot connect to X server").
+            raise NoDisplay("--gui needs a display (DISPLAY is not set): run headless without it")
         self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         c = self.client
         pybullet.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=c)

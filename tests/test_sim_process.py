@@ -131,3 +131,19 @@ def test_sim_process_publishes_obeys_commands_and_stops_on_sigterm(tmp_path: Pat
             proc.wait()
         session.close()
         log.close()
+
+
+def test_gui_without_a_display_is_a_clear_error() -> None:
+    """`rollerctl sim --gui` with no display: exit 2 and a message (PyBullet would exit 1)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["PYTHONPATH"] = str(REPO)
+    proc = subprocess.run(
+        [sys.executable, "-m", "rollerctl.cli", "sim", "--gui"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "--gui needs a display" in proc.stderr
