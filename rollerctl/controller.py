@@ -282,29 +282,39 @@ def _clamp(value: float, lo: float, hi: float) -> float:
     return lo if value < lo else hi if value > hi else value
 
 
-_LIMITS: dict[int, tuple[HandModel, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+_LIMITS: dict[int, tuple[HandModel, list[tuple[float, float, float]]]] = {}
 
 
-def _bounds_into(model: HandModel, theta: np.ndarray, dt: float) -> np.ndarray:
-    """:func:`_bounds` as one (2, 15) array: rows lb, ub of x = (θ̇, ν) (ν: ±NU_BOUND).
+def _bounds_lists(
+    model: HandModel, theta: list[float], dt: float
+) -> tuple[list[float], list[float]]:
+    """:func:`_bounds` in floats, extended to x = (θ̇, ν) (ν: ±NU_BOUND): (lb, ub), 15 each.
 
-    The URDF limits are read once per model (they are constants of the hand).
+    The URDF limits are read once per model (they are constants of the hand). Nine joints:
+    float arithmetic is cheaper than five numpy calls; the same operations, the same values
+    (rollers: ±inf − θ stays ±inf and clips to ±v).
     """
     cached = _LIMITS.get(id(model))
     if cached is None or cached[0] is not model:
-        limits = np.stack((model.lower_rad, model.upper_rad))
-        template = np.empty((2, N_X))
-        template[0, N_Q:] = -NU_BOUND
-        template[1, N_Q:] = NU_BOUND
-        v = model.velocity_limit_rad_s
-        cached = _LIMITS[id(model)] = (model, limits, template, -v, v.copy())
-    _, limits, template, v_lo, v_hi = cached
-    out = template.copy()
-    q = out[:, :N_Q]
-    np.subtract(limits, theta, out=q)
-    q /= dt
-    np.minimum(np.maximum(q, v_lo, out=q), v_hi, out=q)
-    return out
+        limits = list(
+            zip(
+                model.lower_rad.tolist(),
+                model.upper_rad.tolist(),
+                model.velocity_limit_rad_s.tolist(),
+                strict=True,
+            )
+        )
+        cached = _LIMITS[id(model)] = (model, limits)
+    lo: list[float] = []
+    hi: list[float] = []
+    for (lower, upper, v), t in zip(cached[1], theta, strict=True):
+        a = (lower - t) / dt
+        a = -v if a < -v else a  # np.minimum(np.maximum(a, −v), v)
+        lo.append(v if a > v else a)
+        a = (upper - t) / dt
+        a = -v if a < -v else a
+        hi.append(v if a > v else a)
+    return lo + [-NU_BOUND] * N_NU, hi + [NU_BOUND] * N_NU
 
 
 def _bounds(model: HandModel, theta: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -529,16 +539,25 @@ class _Layout:
     # Constant parts of the problem, precomputed for the hot path:
     h_base: np.ndarray  # (15, 15) regularisation, still joints, default twist weights
     w_twist: np.ndarray  # (6,) default twist weights
-    rows_template: np.ndarray  # (K, 5, 15): the −v entries of the linear slip rows
+    #: (K·5 + F + S, 15): the K contacts' five rows (template: the −v entries of the linear
+    #: slip rows), then the fixed-rate and sync rows (complete). One copy per tick is filled.
+    rows_all: np.ndarray
+    #: Rows of ``rows_all`` taken by one gather: A's rows (hard contact rows, fixed, sync),
+    #: then the odometry's drive and support rows, then the soft rows (sliced from it).
+    gather: np.ndarray
+    n_eq: int  # rows of A
+    n_drive: int
+    n_support: int
     fixed_hold: np.ndarray  # positions (in the fixed rows) of the pivot holds
     fixed_hold_joint: np.ndarray
     fixed_hold_target: np.ndarray
     fixed_open: np.ndarray  # positions of the opening proximals
     fixed_open_joint: np.ndarray
-    a_static: np.ndarray  # (F + S, 15): fixed-rate and sync rows
-    closing_slot: np.ndarray  # finger − 1 of each contact finger
-    contact_range: np.ndarray  # arange(K)
+    closing_flat: np.ndarray  # flat indices in rows_all of the normal rows' proximal entries
     # The same as plain lists, for float arithmetic:
+    closing_slot_list: list[int]  # finger − 1 of each contact finger
+    w_twist_list: list[float]
+    contact_index_list: list[int]
     contact_rows_list: list[int]
     fixed_index_list: list[int]
     fixed_hold_list: list[tuple[int, int, float]]  # (row, joint, target)
@@ -658,6 +677,15 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
     h_diag[N_Q:] = w_twist
     rows_template = np.zeros((len(fingers), ROWS_PER_CONTACT, N_X))
     rows_template[:, _EYE_ROWS, _EYE_COLS] = -1.0  # − v
+    n_contact_rows = ROWS_PER_CONTACT * len(fingers)
+    n_static = len(f_index) + len(sync)
+    gather = [
+        *contact_rows,
+        *range(n_contact_rows, n_contact_rows + n_static),
+        *drive_rows,
+        *support_rows,
+        *support_soft,
+    ]
     kinds = np.array(f_kind, dtype=int)
     hold = np.flatnonzero(kinds == 1)
     opening = np.flatnonzero(kinds == 2)
@@ -688,15 +716,24 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         free=~np.isin(np.arange(N_Q), f_index),
         h_base=h_base,
         w_twist=w_twist,
-        rows_template=rows_template,
+        rows_all=np.concatenate(
+            (rows_template.reshape(n_contact_rows, N_X), fixed_rows, sync_rows)
+        ),
+        gather=ints(gather),
+        n_eq=len(contact_rows) + n_static,
+        n_drive=len(drive_rows),
+        n_support=len(support_rows),
         fixed_hold=hold,
         fixed_hold_joint=ints(f_index)[hold],
         fixed_hold_target=np.array(f_target)[hold],
         fixed_open=opening,
         fixed_open_joint=ints(f_index)[opening],
-        a_static=np.concatenate((fixed_rows, sync_rows)),
-        closing_slot=ints([i - 1 for i in fingers]),
-        contact_range=np.arange(len(fingers)),
+        closing_flat=ints(
+            [(ROWS_PER_CONTACT * k + 4) * N_X + PROXIMAL_IDX[i - 1] for k, i in enumerate(fingers)]
+        ),
+        closing_slot_list=[i - 1 for i in fingers],
+        w_twist_list=w_twist.tolist(),
+        contact_index_list=[i - 1 for i in fingers],
         contact_rows_list=[int(r) for r in contact_rows],
         fixed_index_list=[int(j) for j in f_index],
         fixed_hold_list=[(int(k), int(f_index[k]), float(f_target[k])) for k in hold],
@@ -720,33 +757,69 @@ def _skew_batch(v: np.ndarray) -> np.ndarray:
     return (v @ _SKEW_MAP).reshape(-1, 3, 3)
 
 
+#: The 5×6 row blocks T (over the roller frame's twist [v_C; ω]) and U (over ν) of
+#: :func:`_sphere_side_rows` as one linear map of a contact's features
+#: ``(e, n, e × n, d, n × d, 1)`` (16): ``(T, U).reshape(60) = features @ _SIDE_MAP``.
+#: Every column has a single ±1 entry, so that the product copies (or negates) one feature
+#: exactly; a (K, 16) @ (16, 60) matmul replaces building 60 floats per contact.
+_SIDE_MAP = np.zeros((16, 60))
+_E, _N, _EN, _D, _ND, _ONE = 0, 3, 6, 9, 12, 15
+for _row, _entries in enumerate(
+    (
+        # T: linear slip J_v − [e]× J_ω, spin nᵀJ_ω, normal nᵀ(J_v − [e]× J_ω)
+        ((0, _ONE, 1), (4, _E + 2, 1), (5, _E + 1, -1)),
+        ((1, _ONE, 1), (3, _E + 2, -1), (5, _E, 1)),
+        ((2, _ONE, 1), (3, _E + 1, 1), (4, _E, -1)),
+        ((3, _N, 1), (4, _N + 1, 1), (5, _N + 2, 1)),
+        ((0, _N, 1), (1, _N + 1, 1), (2, _N + 2, 1), (3, _EN, 1), (4, _EN + 1, 1), (5, _EN + 2, 1)),
+        # U: −v + [d]× ω, −nᵀω, its normal component
+        ((0, _ONE, -1), (4, _D + 2, -1), (5, _D + 1, 1)),
+        ((1, _ONE, -1), (3, _D + 2, 1), (5, _D, -1)),
+        ((2, _ONE, -1), (3, _D + 1, -1), (4, _D, 1)),
+        ((3, _N, -1), (4, _N + 1, -1), (5, _N + 2, -1)),
+        (
+            (0, _N, -1),
+            (1, _N + 1, -1),
+            (2, _N + 2, -1),
+            (3, _ND, 1),
+            (4, _ND + 1, 1),
+            (5, _ND + 2, 1),
+        ),
+    )
+):
+    for _col, _feature, _sign in _entries:
+        _SIDE_MAP[_feature, 6 * _row + _col] = _sign
+del _E, _N, _EN, _D, _ND, _ONE, _row, _entries, _col, _feature, _sign
+
+
 def _sphere_side_rows(
     sphere_radius_m: float,
-    centre: np.ndarray,
-    c: np.ndarray,
-    axis: np.ndarray,
+    centre: list[float],
+    c: list[list[float]],
+    axis: list[list[float]],
     r: float,
     half: float,
     gap_gain_1_s: float,
     gap_rate_max_m_s: float,
     compression_m: float,
 ) -> tuple[list, list, list, list, list, list, list] | None:
-    """Sphere-on-roller-side contacts of K rollers in float arithmetic, with their row blocks.
+    """Sphere-on-roller-side contacts of K rollers in float arithmetic, with their row features.
 
-    Per contact: point, object point, normal, gap, axial coordinate, the 5×6 block T of the
-    rows over the roller frame's twist [v_C; ω] (linear slip J_v − [e]× J_ω with
-    e = p − C, spin nᵀJ_ω, normal nᵀ(J_v − [e]× J_ω)), the 5×6 block U over ν
-    (−v + [d]× ω with d = p − o, −nᵀω, its normal component) and the five right-hand
-    sides (gap correction along n, 0 on the spin, its normal part). ``None`` when a contact
-    is off a roller's side (the caller takes the exact method).
+    Per contact: point, object point, normal, gap, axial coordinate, the 16 features of
+    its row blocks (``features @ _SIDE_MAP``: the 5×6 block T of the rows over the roller
+    frame's twist [v_C; ω] — linear slip J_v − [e]× J_ω with e = p − C, spin nᵀJ_ω, normal
+    nᵀ(J_v − [e]× J_ω) — and the 5×6 block U over ν — −v + [d]× ω with d = p − o, −nᵀω,
+    its normal component) and the five right-hand sides (gap correction along n, 0 on the
+    spin, its normal part). ``None`` when a contact is off a roller's side (the caller
+    takes the exact method).
 
     Raises:
         ContactError: the centre lies on a roller axis.
     """
-    ox, oy, oz = centre.tolist()
+    ox, oy, oz = centre
     points, objs, normals, gaps, axials, rhs = [], [], [], [], [], []
-    blocks: list[float] = []  # K × (T, U) flat, row-major
-    for (cx, cy, cz), (ax, ay, az) in zip(c.tolist(), axis.tolist(), strict=True):
+    features: list[float] = []  # K × 16, row-major
+    for (cx, cy, cz), (ax, ay, az) in zip(c, axis, strict=True):
         rx, ry, rz = ox - cx, oy - cy, oz - cz
         axial = ax * rx + ay * ry + az * rz
         rx, ry, rz = rx - axial * ax, ry - axial * ay, rz - axial * az
@@ -769,23 +842,18 @@ def _sphere_side_rows(
         normals.append((n0, n1, n2))
         gaps.append(gap)
         axials.append(axial)
-        blocks += (
-            *(1.0, 0.0, 0.0, 0.0, e2, -e1),
-            *(0.0, 1.0, 0.0, -e2, 0.0, e0),
-            *(0.0, 0.0, 1.0, e1, -e0, 0.0),
-            *(0.0, 0.0, 0.0, n0, n1, n2),
-            *(n0, n1, n2, e1 * n2 - e2 * n1, e2 * n0 - e0 * n2, e0 * n1 - e1 * n0),
-            *(-1.0, 0.0, 0.0, 0.0, -d2, d1),
-            *(0.0, -1.0, 0.0, d2, 0.0, -d0),
-            *(0.0, 0.0, -1.0, -d1, d0, 0.0),
-            *(0.0, 0.0, 0.0, -n0, -n1, -n2),
-            *(-n0, -n1, -n2, n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0),
+        features += (
+            *(e0, e1, e2, n0, n1, n2),
+            *(e1 * n2 - e2 * n1, e2 * n0 - e0 * n2, e0 * n1 - e1 * n0),
+            *(d0, d1, d2),
+            *(n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0),
+            1.0,
         )
         gap_eff = max(gap, 0.0) + min(gap + compression_m, 0.0)
         rate = gap_gain_1_s * gap_eff
         rate = -gap_rate_max_m_s if rate < -gap_rate_max_m_s else min(rate, gap_rate_max_m_s)
         rhs += (rate * n0, rate * n1, rate * n2, 0.0, rate)
-    return points, objs, normals, gaps, axials, blocks, rhs
+    return points, objs, normals, gaps, axials, features, rhs
 
 
 def roller_kinematics(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -846,33 +914,41 @@ def build_problem(
     hp = model.params
     fingers = lay.contact_fingers
     n_c = len(fingers)
+    th = theta.tolist()
 
     H = lay.h_base.copy()
-    diag = H.reshape(-1)[:: N_X + 1]  # a view on H's diagonal
-    w_twist = lay.w_twist
+    # g = (0, −W ν_d) and the box, in floats (one array each: numpy's per-call cost
+    # exceeds the arithmetic on 15 entries).
+    w_twist = lay.w_twist_list
     if target.weights is not None:
-        w_twist = w_twist * np.asarray(target.weights, dtype=float)
-        diag[N_Q:] = w_twist
-    g = np.zeros(N_X)
-    g[N_Q:] = -w_twist * np.asarray(target.twist, dtype=float)
-
-    bounds = _bounds_into(model, theta, dt)
+        user = np.broadcast_to(np.asarray(target.weights, dtype=float), (N_NU,)).tolist()
+        w_twist = [w * u for w, u in zip(w_twist, user, strict=True)]
+        for k, w in enumerate(w_twist, N_Q):
+            H[k, k] = w
+    twist = np.asarray(target.twist, dtype=float).tolist()
+    g_list = [0.0] * N_Q + [-w * t for w, t in zip(w_twist, twist, strict=True)]
+    lo, hi = _bounds_lists(model, th, dt)
+    bounds = np.array((lo, hi))
     lb, ub = bounds[0], bounds[1]
 
     contacts_out: dict[int, Contact] | tuple = {}
+    approach_gap = 0.0
+    closing = [0.0, 0.0, 0.0]
+    rows_all = lay.rows_all.copy()  # contact rows' template, then the fixed and sync rows
     if n_c:
-        if n_c == 3:
-            c, axis, jac = kinematics  # (K, 3), (K, 3), (K, 6, 9)
-        else:
-            sel = lay.contact_index
-            c, axis, jac = kinematics[0][sel], kinematics[1][sel], kinematics[2][sel]
+        jac = kinematics[2] if n_c == 3 else kinematics[2][lay.contact_index]  # (K, 6, 9)
+        rows = rows_all[: ROWS_PER_CONTACT * n_c].reshape(n_c, ROWS_PER_CONTACT, N_X)
         fast = None
         if isinstance(state.shape, Sphere):
+            c_all, axis_all = kinematics[0].tolist(), kinematics[1].tolist()
+            if n_c < 3:
+                c_all = [c_all[k] for k in lay.contact_index_list]
+                axis_all = [axis_all[k] for k in lay.contact_index_list]
             fast = _sphere_side_rows(
                 state.shape.radius_m,
-                centre,
-                c,
-                axis,
+                centre.tolist(),
+                c_all,
+                axis_all,
                 hp.roller_radius,
                 0.5 * hp.roller_length,
                 s.gap_gain / dt,
@@ -880,16 +956,16 @@ def build_problem(
                 s.compression_m,
             )
         if fast is not None:
-            point, obj, normal, gap_list, axial, blocks, rhs = fast
-            contacts_out = (fingers, point, obj, normal, gap_list, axial)
-            tu = np.array(blocks).reshape(n_c, 2, ROWS_PER_CONTACT, 6)
-            rows = np.empty((n_c, ROWS_PER_CONTACT, N_X))
+            point, obj, normal, gap, axial, features, rhs = fast
+            contacts_out = (fingers, point, obj, normal, gap, axial)
+            tu = (np.array(features).reshape(n_c, 16) @ _SIDE_MAP).reshape(
+                n_c, 2, ROWS_PER_CONTACT, 6
+            )
             np.matmul(tu[:, 0], jac, out=rows[:, :, :N_Q])
             rows[:, :, N_Q:] = tu[:, 1]
-            flat = rows.reshape(-1, N_X)
             b_contact = [rhs[r] for r in lay.contact_rows_list]
-            gap = np.array(gap_list)
         else:  # off the roller's end (or another shape): the exact method
+            c = kinematics[0][lay.contact_index]
             cs = [
                 state.shape.contact_with_roller(
                     pose, model.roller_placement(i), hp.roller_radius, hp.roller_length, i
@@ -898,12 +974,12 @@ def build_problem(
             ]
             point = np.array([x.point_G for x in cs])
             normal = np.array([x.normal_G for x in cs])
-            gap = np.array([x.gap_m for x in cs])
+            gap_arr = np.array([x.gap_m for x in cs])
+            gap = gap_arr.tolist()
             contacts_out = {x.finger: x for x in cs}
             # Per contact, five rows over x = (θ̇, ν), in G: the linear slip x, y, z
             # (J_p θ̇ − v − ω × d), the spin about the normal and the normal slip.
             jv, jw = jac[:, :3], jac[:, 3:]
-            rows = lay.rows_template.copy()  # holds the − v entries
             # [e]× for e = p − C (roller material point: J_v − [e]× J_ω) and [d]× for
             # d = p − o (− ω × d = [d]× ω), both from one matmul
             skews = (np.concatenate((point - c, point - centre)) @ _SKEW_MAP).reshape(2, n_c, 3, 3)
@@ -913,8 +989,7 @@ def build_problem(
             rows[:, 3, :N_Q] = (n_row @ jw)[:, 0]
             rows[:, 3, N_Q + 3 :] = -normal
             rows[:, 4] = (n_row @ rows[:, :3])[:, 0]
-            flat = rows.reshape(-1, N_X)
-            gap_eff = np.maximum(gap, 0.0) + np.minimum(gap + s.compression_m, 0.0)
+            gap_eff = np.maximum(gap_arr, 0.0) + np.minimum(gap_arr + s.compression_m, 0.0)
             gap_rate = np.minimum(
                 np.maximum(s.gap_gain / dt * gap_eff, -s.gap_rate_max_m_s), s.gap_rate_max_m_s
             )
@@ -923,37 +998,33 @@ def build_problem(
             b_all[:, 3] = 0.0
             b_all[:, 4] = gap_rate
             b_contact = b_all.reshape(-1)[lay.contact_rows].tolist()
-        if len(lay.support_soft):
-            soft = flat[lay.support_soft]
-            H += soft.T @ (lay.support_soft_w[:, None] * soft)
-        approach_gap = 0.0
-        if len(lay.approach):
-            wa = s.approach_weight / s.length_scale_m**2
-            for k in lay.approach:
-                soft = rows[k, 4]
-                rate = _clamp(
-                    s.approach_gain_1_s * float(gap[k]), -s.approach_rate_m_s, s.approach_rate_m_s
-                )
-                H += wa * np.outer(soft, soft)
-                g -= wa * rate * soft
-            approach_gap = float(np.max(gap[lay.approach]))
-        closing = np.zeros(3)
-        closing[lay.closing_slot] = np.where(
-            rows[lay.contact_range, 4, lay.proximal_of] >= 0.0, 1.0, -1.0
-        )
-        drive = flat[lay.drive_rows]
-        support = flat[lay.support_rows]
-        a_contact = flat[lay.contact_rows]
+        for slot, v in zip(
+            lay.closing_slot_list, rows_all.take(lay.closing_flat).tolist(), strict=True
+        ):
+            closing[slot] = 1.0 if v >= 0.0 else -1.0
     else:
-        a_contact = np.zeros((0, N_X))
         b_contact = []
-        approach_gap = 0.0
-        closing = np.zeros(3)
-        drive = support = np.zeros((0, N_X))
+        gap = []
+    # One gather: A (hard contact rows, fixed, sync), the odometry rows, the soft rows.
+    picked = rows_all[lay.gather]
+    m, nd, ns = lay.n_eq, lay.n_drive, lay.n_support
+    A = picked[:m]
+    drive = picked[m : m + nd]
+    support = picked[m + nd : m + nd + ns]
+    if len(lay.support_soft):
+        soft = picked[m + nd + ns :]
+        H += soft.T @ (lay.support_soft_w[:, None] * soft)
+    g = np.array(g_list)
+    if len(lay.approach):
+        wa = s.approach_weight / s.length_scale_m**2
+        for k in lay.approach:
+            soft = rows[k, 4]
+            rate = _clamp(s.approach_gain_1_s * gap[k], -s.approach_rate_m_s, s.approach_rate_m_s)
+            H += wa * np.outer(soft, soft)
+            g -= wa * rate * soft
+        approach_gap = max(gap[k] for k in lay.approach)
 
     # Fixed joint rates: zero, pivot holds, opening proximals; within the box (floats).
-    th = theta.tolist()
-    lo, hi = bounds[0].tolist(), bounds[1].tolist()
     rate = [0.0] * (len(lay.fixed_index_list) + len(lay.sync_rows))
     for pos, j, tgt in lay.fixed_hold_list:
         rate[pos] = (tgt - th[j]) / dt
@@ -969,16 +1040,18 @@ def build_problem(
             (lay.drive_targets - theta[jp_]) / dt, -s.transition_rate_rad_s, s.transition_rate_rad_s
         )
         r = np.minimum(np.maximum(r, lb[jp_]), ub[jp_])
-        diag[jp_] += s.pivot_drive_weight
+        H[jp_, jp_] += s.pivot_drive_weight
         g[jp_] -= s.pivot_drive_weight * r
-    pivot_error = max((abs(tgt - th[j]) for j, tgt in lay.error_list), default=0.0)
-    A = np.concatenate((a_contact, lay.a_static))
-    b = np.array(b_contact + rate)
+    pivot_error = 0.0
+    for j, tgt in lay.error_list:
+        err = abs(tgt - th[j])
+        if err > pivot_error:
+            pivot_error = err
     return QPProblem(
         H=H,
         g=g,
         A=A,
-        b=b,
+        b=np.array(b_contact + rate),
         lb=lb,
         ub=ub,
         eq_labels=lay.labels,
@@ -991,7 +1064,7 @@ def build_problem(
         support_G_T=-support[:, N_Q:],
         pivot_error_rad=pivot_error,
         approach_gap_m=approach_gap,
-        proximal_closing=closing,
+        proximal_closing=np.array(closing),
         free=lay.free,
     )
 
@@ -1029,9 +1102,14 @@ def solve_reference(
 
 def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[str]:
     """Names of the free joints whose rate sits on a bound of the box (position or velocity)."""
-    q = x[:N_Q]
-    on = (np.minimum(q - problem.lb[:N_Q], problem.ub[:N_Q] - q) < tol) & problem.free
-    return [JOINT_NAMES[j] for j in np.flatnonzero(on)] if on.any() else []
+    # Floats over the nine joints: numpy's per-call cost exceeds this arithmetic (per tick).
+    q = x[:N_Q].tolist()
+    lo, hi = problem.lb[:N_Q].tolist(), problem.ub[:N_Q].tolist()
+    return [
+        JOINT_NAMES[j]
+        for j, (qj, lj, uj, free) in enumerate(zip(q, lo, hi, problem.free.tolist(), strict=True))
+        if free and min(qj - lj, uj - qj) < tol
+    ]
 
 
 _PRESS: dict[tuple[int, float], tuple[dict[int, Role], np.ndarray]] = {}
@@ -1047,6 +1125,24 @@ def _press_preload(roles: dict[int, Role], preload_rad: float) -> np.ndarray:
     if cached is None or cached[0] is not roles:
         press = np.array([roles.get(i) in _PRESSING for i in FINGERS], dtype=float)
         cached = _PRESS[key] = (roles, preload_rad * press)
+    return cached[1]
+
+
+_TOUCHING: dict[int, tuple[dict[int, Role], tuple[int, ...]]] = {}
+
+
+def _touching(roles: dict[int, Role]) -> tuple[int, ...]:
+    """Fingers whose role keeps them on the object (driving or supporting).
+
+    Cached by the roles' identity (the layouts' dicts, reused every tick); the entry keeps
+    them alive so that the identity cannot be reused.
+    """
+    cached = _TOUCHING.get(id(roles))
+    if cached is None or cached[0] is not roles:
+        if len(_TOUCHING) > 256:  # roles dicts built outside the layouts: keep it bounded
+            _TOUCHING.clear()
+        fingers = tuple(i for i, r in roles.items() if r not in (Role.OPEN, Role.APPROACH))
+        cached = _TOUCHING[id(roles)] = (roles, fingers)
     return cached[1]
 
 
@@ -1324,7 +1420,9 @@ class Controller:
         if x is None or not math.isfinite(float(x.sum())):
             return self._safe(theta, status, iters, solve_us, target)
         np.minimum(np.maximum(x, problem.lb, out=x), problem.ub, out=x)  # x is ours
-        residual = float(np.abs(problem.A @ x - problem.b).max()) if problem.A.size else 0.0
+        # max |A x − b| in floats over the (≤ 12) rows: cheaper than three numpy calls
+        rows_ax = zip((problem.A @ x).tolist(), problem.b.tolist(), strict=True)
+        residual = max((abs(a - b) for a, b in rows_ax), default=0.0)
         # Transition bookkeeping.
         progress, reached = self._progress(problem)
         if reached and self.active != self.goal:
@@ -1354,7 +1452,7 @@ class Controller:
         """Fingers touching the object in the last tick (driving or supporting)."""
         problem = self._last_problem
         roles = problem.roles if problem is not None else CONTROL_ROLES[self.active]
-        return tuple(i for i, r in roles.items() if r not in (Role.OPEN, Role.APPROACH))
+        return _touching(roles)
 
     def _fit_contacts(
         self, theta: np.ndarray, kinematics: tuple[np.ndarray, np.ndarray, np.ndarray]

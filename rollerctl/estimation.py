@@ -186,7 +186,7 @@ def fit_sphere_centre(
     Raises:
         ContactError: the centre lies on a roller axis.
     """
-    px, py, pz = (float(v) for v in centre_G)
+    px, py, pz = np.asarray(centre_G, dtype=float).tolist()
     half = 0.5 * roller_length_m
     rollers = list(zip(roller_centres_G.tolist(), roller_axes_G.tolist(), strict=True))
     offset = roller_radius_m + sphere_radius_m

@@ -10,6 +10,7 @@ Frame G, the palm, is Pinocchio's world frame (the hand has a fixed base).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,6 +86,8 @@ class HandModel:
         self.velocity_limit_rad_s = np.array(self.model.velocityLimit)
         self.effort_limit = np.array(self.model.effortLimit)
         self._q = pin.neutral(self.model)
+        self._q_list: list[float] = self._q.tolist()
+        self._finger_list = list(self.fingers.values())
         self._J = np.zeros((6, self.model.nv))
 
     def _q_index(self, name: str) -> int:
@@ -92,17 +95,21 @@ class HandModel:
 
     def to_pinocchio(self, theta: np.ndarray) -> np.ndarray:
         """Pinocchio configuration q (12) from the 9 joint angles [rad]."""
-        q = self._q.copy()
-        for f in self.fingers.values():
-            q[f.q_proximal] = theta[f.proximal]
-            q[f.q_pivot] = theta[f.pivot]
-            q[f.q_roller_cos] = np.cos(theta[f.roller])
-            q[f.q_roller_cos + 1] = np.sin(theta[f.roller])
-        return q
+        # Plain floats and one array (a per-tick call: numpy scalar indexing and np.cos on
+        # scalars cost about a microsecond each; math.cos/sin give the same values).
+        th = np.asarray(theta, dtype=float).tolist()
+        q = self._q_list.copy()
+        for f in self._finger_list:
+            q[f.q_proximal] = th[f.proximal]
+            q[f.q_pivot] = th[f.pivot]
+            angle = th[f.roller]
+            q[f.q_roller_cos] = math.cos(angle)
+            q[f.q_roller_cos + 1] = math.sin(angle)
+        return np.array(q)
 
     def update(self, theta: np.ndarray) -> None:
         """Compute placements and joint Jacobians for the joint angles ``theta`` [rad]."""
-        q = self.to_pinocchio(np.asarray(theta, dtype=float))
+        q = self.to_pinocchio(theta)
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
 
