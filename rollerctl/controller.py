@@ -1112,19 +1112,23 @@ def active_limits(x: np.ndarray, problem: QPProblem, tol: float = 1e-7) -> list[
     ]
 
 
-_PRESS: dict[tuple[int, float], tuple[dict[int, Role], np.ndarray]] = {}
+_PRESS: dict[tuple[int, float], tuple[dict[int, Role], list[float]]] = {}
+_PROXIMAL_LIST: list[int] = PROXIMAL_IDX.tolist()
 
 
-def _press_preload(roles: dict[int, Role], preload_rad: float) -> np.ndarray:
+def _press_preload(roles: dict[int, Role], preload_rad: float) -> list[float]:
     """Preload [rad] per proximal: ``preload_rad`` on the fingers in contact, else 0.
 
-    Cached by the roles' identity (the layouts' dicts); the entry keeps them alive.
+    Cached by the roles' identity (the layouts' dicts); the entry keeps them alive. The
+    caller must not modify the list.
     """
     key = (id(roles), preload_rad)
     cached = _PRESS.get(key)
     if cached is None or cached[0] is not roles:
-        press = np.array([roles.get(i) in _PRESSING for i in FINGERS], dtype=float)
-        cached = _PRESS[key] = (roles, preload_rad * press)
+        if len(_PRESS) > 256:  # roles dicts built outside the layouts: keep it bounded
+            _PRESS.clear()
+        press = [preload_rad * float(roles.get(i) in _PRESSING) for i in FINGERS]
+        cached = _PRESS[key] = (roles, press)
     return cached[1]
 
 
@@ -1157,17 +1161,16 @@ def _approach_speeds(
     """
     data = problem.contact_data
     if isinstance(data, dict):
-        items = [(c.finger, c.object_point_G, c.normal_G) for c in data.values()]
-    else:
+        items = [(c.finger, c.object_point_G.tolist(), c.normal_G.tolist()) for c in data.values()]
+    else:  # the fast assembly's float tuples
         fingers, _, obj, normal, _, _ = data
-        items = list(zip(fingers, obj, normal, strict=True))
+        items = zip(fingers, obj, normal, strict=True)
     vx, vy, vz, wx, wy, wz = nu.tolist()
     cx, cy, cz = centre_G.tolist()
     speeds = [0.0, 0.0, 0.0]
     normals: list[tuple[float, float, float] | None] = [None, None, None]
-    for i, o, n in items:
-        dx, dy, dz = float(o[0]) - cx, float(o[1]) - cy, float(o[2]) - cz
-        nx, ny, nz = float(n[0]), float(n[1]), float(n[2])
+    for i, (ox, oy, oz), (nx, ny, nz) in items:
+        dx, dy, dz = ox - cx, oy - cy, oz - cz
         ux, uy, uz = vx + wy * dz - wz * dy, vy + wz * dx - wx * dz, vz + wx * dy - wy * dx
         speeds[i - 1] = -(nx * ux + ny * uy + nz * uz)
         normals[i - 1] = (nx, ny, nz)
@@ -1187,7 +1190,9 @@ def _yield_targets(
     deadband: a motion toward (or away from) both fingers of an opposed pair, or along the
     normals of none, decides nothing.
     """
-    s = settings
+    opposed_cos = settings.opposed_cos
+    deadband = settings.yield_deadband_m_s
+    full_speed = settings.yield_speed_m_s
     targets = [0.0, 0.0, 0.0]
     decisive = -math.inf
     for i in range(3):
@@ -1199,11 +1204,11 @@ def _yield_targets(
             nj = normals[j]
             if j == i or not pressing[j] or nj is None:
                 continue
-            if ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2] < s.opposed_cos:
+            if ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2] < opposed_cos:
                 best = max(best, min(speeds[i], -speeds[j]))
-        speed = best - s.yield_deadband_m_s
+        speed = best - deadband
         decisive = max(decisive, speed)
-        targets[i] = _clamp(speed / s.yield_speed_m_s, 0.0, 1.0)
+        targets[i] = _clamp(speed / full_speed, 0.0, 1.0)
     return targets, decisive
 
 
@@ -1289,7 +1294,8 @@ class Controller:
         self._solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self._last_problem: QPProblem | None = None
         self.last_problem: QPProblem | None = None
-        self._reference: np.ndarray | None = None  # integrated joint reference [rad]
+        self._reference: list[float] | None = None  # integrated joint reference [rad]
+        self._limits = (self.model.lower_rad.tolist(), self.model.upper_rad.tolist())
         self._yielding = [0.0, 0.0, 0.0]  # per proximal: 0 presses, 1 yields (see _command)
 
     @property
@@ -1516,10 +1522,18 @@ class Controller:
         # gets a target behind it (re-anchoring on the measured angle every tick would leave
         # two current-limited fingers pressing against each other, the object held still);
         # it stays within a band of the measurement (no wind-up).
+        # (Plain floats over the nine joints: numpy's per-call cost exceeds the arithmetic;
+        # the same operations as np.minimum(np.maximum(...)), the same values.)
         s = self.settings
         band = s.reference_band_rad
-        ref = theta if self._reference is None else self._reference
-        ref = np.minimum(np.maximum(ref + q_dot * dt, theta - band), theta + band)
+        th = theta.tolist()
+        qd = q_dot.tolist()
+        ref = []
+        for r, t, v in zip(th if self._reference is None else self._reference, th, qd, strict=True):
+            r += v * dt
+            lo, hi = t - band, t + band
+            r = lo if r < lo else r
+            ref.append(hi if r > hi else r)
         self._reference = ref
         # Fingers in contact press into the object. A joining finger does not: it tracks its
         # reference exactly, so that it meets the object with its reference on the contact
@@ -1529,26 +1543,26 @@ class Controller:
         y = self._update_yielding(press, problem, nu)
         # A finger that starts to yield holds where it is: its reference, which led it while
         # it pushed, is re-anchored on the measurement (else it pushes on for a moment).
-        for k, (y_new, y_old) in enumerate(zip(y, self._yielding, strict=True)):
+        for j, y_new, y_old in zip(_PROXIMAL_LIST, y, self._yielding, strict=True):
             if y_new > y_old:
-                j = PROXIMAL_IDX[k]
-                ref[j] += (y_new - y_old) * (theta[j] + q_dot[j] * dt - ref[j])
+                ref[j] += (y_new - y_old) * (th[j] + qd[j] * dt - ref[j])
         self._yielding = y
         position = ref.copy()
         if any(y):
-            yielding = np.array(y)
-            press = press * (1.0 - yielding)
-            effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * yielding
-        position[PROXIMAL_IDX] += press * problem.proximal_closing
-        np.minimum(
-            np.maximum(position, self.model.lower_rad, out=position),
-            self.model.upper_rad,
-            out=position,
-        )
-        return Command(position, q_dot.copy(), effort)
+            press = [p * (1.0 - yk) for p, yk in zip(press, y, strict=True)]
+            effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * np.array(y)
+        closing = problem.proximal_closing.tolist()
+        for j, p, c in zip(_PROXIMAL_LIST, press, closing, strict=True):
+            position[j] += p * c
+        lower, upper = self._limits
+        for j, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
+            a = position[j]
+            a = lo if a < lo else a
+            position[j] = hi if a > hi else a
+        return Command(np.array(position), q_dot.copy(), effort)
 
     def _update_yielding(
-        self, press: np.ndarray, problem: QPProblem, nu: np.ndarray
+        self, press: list[float], problem: QPProblem, nu: np.ndarray
     ) -> list[float]:
         """How much each proximal yields this tick (0 presses, 1 holds position; 0 if not pressing).
 
@@ -1557,7 +1571,7 @@ class Controller:
         stands, so that the object stays where the yielding finger holds it; a decisive
         motion switches at once.
         """
-        pressing = [p > 0.0 for p in press.tolist()]
+        pressing = [p > 0.0 for p in press]
         y = self._yielding
         if any(pressing):
             speeds, normals = _approach_speeds(problem, nu, self.odometry.pose_G.translation)
