@@ -1426,9 +1426,9 @@ class Controller:
         if x is None or not math.isfinite(float(x.sum())):
             return self._safe(theta, status, iters, solve_us, target)
         np.minimum(np.maximum(x, problem.lb, out=x), problem.ub, out=x)  # x is ours
-        # max |A x − b| in floats over the (≤ 12) rows: cheaper than three numpy calls
-        rows_ax = zip((problem.A @ x).tolist(), problem.b.tolist(), strict=True)
-        residual = max((abs(a - b) for a, b in rows_ax), default=0.0)
+        # max |A x − b| as max(max r, −min r) over the (≤ 12) rows: cheaper than np.abs().max()
+        r = (problem.A @ x - problem.b).tolist()
+        residual = max(max(r), -min(r)) if r else 0.0
         # Transition bookkeeping.
         progress, reached = self._progress(problem)
         if reached and self.active != self.goal:

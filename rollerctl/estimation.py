@@ -193,9 +193,13 @@ def fit_sphere_centre(
     gaps0: list[float] = [0.0] * len(rollers)
     weights: list[float] = gaps0
     for it in range(iterations):
-        normals: list[tuple[float, float, float]] = []
+        # Per contact: normal, gap, weight (first iteration), and the normal equations
+        # accumulated in the same pass (contact order as a separate loop would take).
         gaps: list[float] = []
-        for (cx, cy, cz), (ax, ay, az) in rollers:
+        if it == 0:
+            weights = []
+        m00 = m01 = m02 = m11 = m12 = m22 = v0 = v1 = v2 = 0.0
+        for k, ((cx, cy, cz), (ax, ay, az)) in enumerate(rollers):
             rx, ry, rz = px - cx, py - cy, pz - cz
             axial = ax * rx + ay * ry + az * rz
             if abs(axial) > half:
@@ -204,17 +208,17 @@ def fit_sphere_centre(
             rho = math.sqrt(rx * rx + ry * ry + rz * rz)
             if rho < 1e-12:
                 raise ContactError("object centre on a roller axis")
-            normals.append((rx / rho, ry / rho, rz / rho))
-            gaps.append(rho - offset)
-        if it == 0:
-            gaps0 = gaps
-            # A finger clear of the object does not measure its centre: each contact counts
-            # with a weight falling from 1 (touching or compressed) to 0 at CLEAR_M.
-            weights = [min(max(1.0 - gap / CLEAR_M, 0.0), 1.0) for gap in gaps]
-            if not any(weights):
-                break
-        m00 = m01 = m02 = m11 = m12 = m22 = v0 = v1 = v2 = 0.0
-        for (nx, ny, nz), gap, w in zip(normals, gaps, weights, strict=True):
+            nx, ny, nz = rx / rho, ry / rho, rz / rho
+            gap = rho - offset
+            gaps.append(gap)
+            if it == 0:
+                # A finger clear of the object does not measure its centre: each contact
+                # counts with a weight falling from 1 (touching or compressed) to 0 at CLEAR_M.
+                w = 1.0 - gap / CLEAR_M
+                w = 0.0 if w < 0.0 else 1.0 if w > 1.0 else w  # min(max(w, 0), 1)
+                weights.append(w)
+            else:
+                w = weights[k]
             m00 += w * nx * nx
             m01 += w * nx * ny
             m02 += w * nx * nz
@@ -225,6 +229,10 @@ def fit_sphere_centre(
             v0 += e * nx
             v1 += e * ny
             v2 += e * nz
+        if it == 0:
+            gaps0 = gaps
+            if not any(weights):
+                break
         dx, dy, dz = _observed_step(m00, m01, m02, m11, m12, m22, v0, v1, v2)
         norm = math.sqrt(dx * dx + dy * dy + dz * dz)
         if norm > MAX_STEP_M:

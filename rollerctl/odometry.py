@@ -99,7 +99,7 @@ def twist_from_joint_rates(
     # (LAPACK directly: numpy.linalg's wrappers cost more than the 6×6 arithmetic).
     if _potrf is not None:
         chol, info = _potrf(gram, lower=1, clean=0)
-        if info == 0 and chol.diagonal().min() ** 2 > rank_tol * float(gram.trace()):
+        if info == 0 and min(chol.diagonal().tolist()) ** 2 > rank_tol * float(gram.trace()):
             return _potrs(chol, rhs, lower=1)[0]
     else:  # pragma: no cover - without SciPy (qpsolvers brings it): the same in floats
         nu = _cholesky_solve(gram.tolist(), rhs.tolist(), rank_tol)
