@@ -251,6 +251,33 @@ class Diagnostics:
     noslip_residual: float = 0.0  # max |A x − b| over the hard rows
 
 
+class _SolvedDiagnostics(Diagnostics):
+    """A solved tick's :class:`Diagnostics`, two fields computed on first read.
+
+    ``active_limits`` and ``noslip_residual`` are derived from the solution and the problem
+    (neither changes after the tick); most ticks nobody reads them, so that the hot path
+    does not pay for them. The values are the ones an eager computation gives.
+    """
+
+    def __init__(self, x: np.ndarray, problem: QPProblem, **fields: object) -> None:
+        """The solution ``x``, its problem and every other :class:`Diagnostics` field."""
+        # Not the dataclass __init__: it would assign the two lazy fields.
+        self.__dict__.update(fields)
+        self._x = x
+        self._problem = problem
+
+    @functools.cached_property
+    def active_limits(self) -> list[str]:  # type: ignore[override]
+        """Free joints whose rate sits on a bound of the box (:func:`active_limits`)."""
+        return active_limits(self._x, self._problem)
+
+    @functools.cached_property
+    def noslip_residual(self) -> float:  # type: ignore[override]
+        """The largest |A x − b| over the hard rows (max(max r, −min r): fewer numpy calls)."""
+        r = (self._problem.A @ self._x - self._problem.b).tolist()
+        return max(max(r), -min(r)) if r else 0.0
+
+
 def transition_roles(source: str, goal: str) -> dict[int, Role]:
     """Roles while going from ``source`` to ``goal`` (equal names: the settled roles)."""
     src, dst = CONTROL_ROLES[source], CONTROL_ROLES[goal]
@@ -1426,9 +1453,6 @@ class Controller:
         if x is None or not math.isfinite(float(x.sum())):
             return self._safe(theta, status, iters, solve_us, target)
         np.minimum(np.maximum(x, problem.lb, out=x), problem.ub, out=x)  # x is ours
-        # max |A x − b| as max(max r, −min r) over the (≤ 12) rows: cheaper than np.abs().max()
-        r = (problem.A @ x - problem.b).tolist()
-        residual = max(max(r), -min(r)) if r else 0.0
         # Transition bookkeeping.
         progress, reached = self._progress(problem)
         if reached and self.active != self.goal:
@@ -1438,10 +1462,11 @@ class Controller:
         q_dot = x[:N_Q]
         nu = x[N_Q:]
         command = self._command(theta, q_dot, nu, problem, dt)
-        diag = Diagnostics(
+        diag = _SolvedDiagnostics(  # active limits and residual: computed when read
+            x,
+            problem,
             twist=nu.copy(),
             remainder=twist_d - nu,
-            active_limits=active_limits(x, problem),
             status=status,
             iterations=iters,
             solve_time_us=solve_us,
@@ -1450,7 +1475,6 @@ class Controller:
             progress=progress,
             active=self.active == self.goal,
             object_pose_G=self.odometry.pose_G,
-            noslip_residual=residual,
         )
         return command, diag
 
