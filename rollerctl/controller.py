@@ -1574,15 +1574,16 @@ class Controller:
         position = ref.copy()
         if any(y):
             press = [p * (1.0 - yk) for p, yk in zip(press, y, strict=True)]
-            effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * np.array(y)
+            gain = s.yield_effort_gain
+            for j, yk in zip(_PROXIMAL_LIST, y, strict=True):
+                effort[j] *= 1.0 + gain * yk
         closing = problem.proximal_closing.tolist()
         for j, p, c in zip(_PROXIMAL_LIST, press, closing, strict=True):
             position[j] += p * c
-        lower, upper = self._limits
-        for j, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
-            a = position[j]
-            a = lo if a < lo else a
-            position[j] = hi if a > hi else a
+        position = [  # within the limits: np.minimum(np.maximum(position, lower), upper)
+            hi if a > hi else lo if a < lo else a
+            for a, lo, hi in zip(position, *self._limits, strict=True)
+        ]
         return Command(np.array(position), q_dot.copy(), effort)
 
     def _update_yielding(

@@ -161,8 +161,9 @@ class Odometry:
 
 def integrate_pose(pose_G: pin.SE3, twist: np.ndarray, dt: float) -> pin.SE3:
     """Pose after ``dt`` under a twist (v of the centre, ω) expressed in G."""
-    r = pin.exp3(twist[3:] * dt) @ pose_G.rotation
-    return pin.SE3(r, pose_G.translation + twist[:3] * dt)
+    step = twist * dt  # one product for both halves (the same values as each half's)
+    r = pin.exp3(step[3:]) @ pose_G.rotation
+    return pin.SE3(r, pose_G.translation + step[:3])
 
 
 class KinematicPlant:
