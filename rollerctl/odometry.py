@@ -97,10 +97,14 @@ def twist_from_joint_rates(
     rhs = G_T.T @ (J_h @ theta_dot)
     # The common, full-rank case: Cholesky as the rank test, then the solve with its factor
     # (LAPACK directly: numpy.linalg's wrappers cost more than the 6×6 arithmetic).
+    # (Positional flags lower=1, clean=0: f2py parses keywords slowly. The trace as a plain
+    # left-to-right sum of the six diagonal floats: ndarray.trace's value, at a third of
+    # its cost.)
     if _potrf is not None:
-        chol, info = _potrf(gram, lower=1, clean=0)
-        if info == 0 and min(chol.diagonal().tolist()) ** 2 > rank_tol * float(gram.trace()):
-            return _potrs(chol, rhs, lower=1)[0]
+        chol, info = _potrf(gram, 1, 0)
+        trace = sum(gram.diagonal().tolist())
+        if info == 0 and min(chol.diagonal().tolist()) ** 2 > rank_tol * trace:
+            return _potrs(chol, rhs, 1)[0]
     else:  # pragma: no cover - without SciPy (qpsolvers brings it): the same in floats
         nu = _cholesky_solve(gram.tolist(), rhs.tolist(), rank_tol)
         if nu is not None:
