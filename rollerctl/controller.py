@@ -259,8 +259,16 @@ class _SolvedDiagnostics(Diagnostics):
     does not pay for them. The values are the ones an eager computation gives.
     """
 
-    def __init__(self, x: np.ndarray, problem: QPProblem, **fields: object) -> None:
-        """The solution ``x``, its problem and every other :class:`Diagnostics` field."""
+    def __init__(
+        self, x: np.ndarray | None = None, problem: QPProblem | None = None, **fields: object
+    ) -> None:
+        """The solution ``x``, its problem and every other :class:`Diagnostics` field.
+
+        Without ``x`` (``dataclasses.replace``, a copy): the plain dataclass constructor.
+        """
+        if x is None:
+            Diagnostics.__init__(self, **fields)  # type: ignore[arg-type]
+            return
         # Not the dataclass __init__: it would assign the two lazy fields.
         self.__dict__.update(fields)
         self._x = x
