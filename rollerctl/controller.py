@@ -556,7 +556,7 @@ class _Layout:
     drive_rows: np.ndarray  # indices into the stacked contact rows: odometry primary rows
     support_rows: np.ndarray  # support fingers' linear rows (odometry secondary rows)
     support_soft: np.ndarray  # soft rows: support slip and spin, driving contacts' spin
-    support_soft_w: np.ndarray  # their weights
+    support_soft_w: np.ndarray  # their weights, as a column (S, 1)
     approach: np.ndarray  # positions (in contact_fingers) of joining fingers
     fixed_index: np.ndarray  # joint index of each fixed-rate row
     fixed_kind: np.ndarray  # 0: zero rate, 1: pivot hold, 2: open proximal
@@ -734,7 +734,7 @@ def _layout(source: str, goal_name: str, s: ControllerSettings) -> _Layout:
         drive_rows=ints(drive_rows),
         support_rows=ints(support_rows),
         support_soft=ints(support_soft),
-        support_soft_w=np.array(support_w),
+        support_soft_w=np.array(support_w).reshape(-1, 1),
         approach=ints(approach),
         fixed_index=ints(f_index),
         fixed_kind=ints(f_kind),
@@ -898,11 +898,11 @@ def roller_kinematics(model: HandModel) -> tuple[np.ndarray, np.ndarray, np.ndar
     the contact fit and the QP assembly.
     """
     data = model.data
-    frames = [model.roller_frame[i] for i in FINGERS]
-    placements = np.array([data.oMf[f].homogeneous for f in frames])  # (3, 4, 4)
-    jac = np.array(
-        [pin.getFrameJacobian(model.model, data, f, pin.LOCAL_WORLD_ALIGNED) for f in frames]
-    )
+    frames = model.roller_frames
+    oMf = data.oMf
+    placements = np.array([oMf[f].homogeneous for f in frames])  # (3, 4, 4)
+    lwa = pin.LOCAL_WORLD_ALIGNED
+    jac = np.array([pin.getFrameJacobian(model.model, data, f, lwa) for f in frames])
     centres = placements[:, :3, 3]
     axes = placements[:, :3, 2]
     return centres, axes, jac
@@ -1048,7 +1048,7 @@ def build_problem(
     support = picked[m + nd : m + nd + ns]
     if len(lay.support_soft):
         soft = picked[m + nd + ns :]
-        H += soft.T @ (lay.support_soft_w[:, None] * soft)
+        H += soft.T @ (lay.support_soft_w * soft)
     g = np.array(g_list)
     if len(lay.approach):
         wa = s.approach_weight / s.length_scale_m**2
@@ -1067,7 +1067,8 @@ def build_problem(
     for pos, j in lay.fixed_open_list:
         rate[pos] = _clamp((s.open_proximal_rad - th[j]) / dt, -v_open, v_open)
     for pos, j in enumerate(lay.fixed_index_list):
-        rate[pos] = _clamp(rate[pos], lo[j], hi[j])
+        r_j, lo_j, hi_j = rate[pos], lo[j], hi[j]
+        rate[pos] = lo_j if r_j < lo_j else hi_j if r_j > hi_j else r_j  # _clamp, inlined
     # Transition: pivots driven softly at a bounded rate.
     if len(lay.drive_pivots):
         jp_ = lay.drive_pivots

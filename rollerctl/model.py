@@ -72,6 +72,8 @@ class HandModel:
                 q_roller_cos=self.model.joints[jid["roller"]].idx_q,
             )
         self.roller_frame = {i: self.model.getFrameId(f"link_C{i}") for i in FINGERS}
+        #: The same frame ids in FINGERS order (a per-tick loop reads them).
+        self.roller_frames: tuple[int, ...] = tuple(self.roller_frame[i] for i in FINGERS)
         self.link_frame = {
             (k, i): self.model.getFrameId(f"link_{k}{i}") for i in FINGERS for k in ("A", "B")
         }
