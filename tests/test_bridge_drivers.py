@@ -16,7 +16,7 @@ from services.drivers.mcu import McuDriver
 
 # The emulator is a Python process on a shared CI machine: give its replies 16 ms of USB
 # latency budget (the SDK waits 2 x latency + 2 ms), the robot uses 1 ms.
-LATENCY_MS = 16.0
+LATENCY_MS = 40.0  # the SDK waits ~2x this for a reply: room for a descheduled emulator
 
 
 def _joint(name: str, address: int, direction: int = 1, offset: float = 0.0) -> JointConfig:

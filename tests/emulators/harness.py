@@ -64,7 +64,7 @@ class EmulatorProcess:
 def bridge_config_text(
     dxl_link: str,
     mcu_link: str,
-    latency_timer_ms: float = 16.0,
+    latency_timer_ms: float = 40.0,
     bus_watchdog_ms: int = 300,
     **bridge: float,
 ) -> str:
@@ -72,7 +72,7 @@ def bridge_config_text(
 
     The emulators are Python processes on a shared CI machine (2 vCPUs, where a process can
     be descheduled for tens of ms), hence wider timing budgets than the robot's:
-    ``latency_timer_ms`` 16 ms (the SDK then waits 34 ms for a reply; robot: 1 ms) and
+    ``latency_timer_ms`` 40 ms (the SDK then waits 82 ms for a reply; robot: 1 ms) and
     ``bus_watchdog_ms`` 300 ms (robot: 100 ms).
     """
     text = (HERE.parent.parent / "deploy" / "bridge.toml").read_text()
