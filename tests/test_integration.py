@@ -126,6 +126,7 @@ class TestOneVVVSystem:
 
     def test_bad_inputs_are_rejected_and_counted_while_the_grasp_holds(self, vvv: System) -> None:
         """Malformed JSON, wrong lengths, NaN, absurd sizes and unknown modes: counted, held."""
+        time.sleep(0.5)  # a previous test's twist runs on until the 0.2 s watchdog stops it
         before = vvv.truth.get()
         bad = [
             (vvv.keys.cmd_twist, b"{not json"),
