@@ -34,9 +34,10 @@ import time
 from pathlib import Path
 
 from rollerctl.configurations import MODES, nominal_grasp
-from rollerctl.exceptions import NoDisplay, RollerctlError
+from rollerctl.exceptions import NoDisplay, RollerctlError, ValidationError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
+from rollerctl.ratelimit import RateLimitedLog
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 from sim.scene import (
@@ -162,6 +163,8 @@ class SimLoop:
         self._rates.update({f"{k}_hz": 0.0 for k in self.published})
         self.snapshots = _SnapshotWriter(args.snapshot) if args.snapshot else None
         self._cmd_age_s = math.inf
+        self.unpublishable: dict[str, int] = {}  # states beyond the protocol's bounds
+        self.errors_log = RateLimitedLog(log, interval_s=1.0)
 
     # -- status (called from the node's status thread)
     def status(self) -> Status:
@@ -188,6 +191,9 @@ class SimLoop:
             "fingers_in_grasp": float(len(self.scene.fingers_in_grasp)),
             **{k: round(v, 2) for k, v in self._rates.items()},
         }
+        counters.update({f"unpublishable_{k}": float(v) for k, v in self.unpublishable.items()})
+        if self.unpublishable:
+            state = "degraded"
         if self.snapshots is not None:
             counters["snapshots"] = float(self.snapshots.written)
         return Status(component=COMPONENT, state=state, detail="ready", counters=counters)
@@ -256,12 +262,10 @@ class SimLoop:
                 sim0 += due
                 self.steps += due
             if now >= next_state:
-                state_pub.put(self.joint_state())
-                self.published["state_joints"] += 1
+                self._publish(state_pub, self.joint_state, "state_joints")
                 next_state = max(next_state + state_period, now - state_period)
             if now >= next_object:
-                object_pub.put(self.object_state())
-                self.published["sim_object"] += 1
+                self._publish(object_pub, self.object_state, "sim_object")
                 next_object = max(next_object + object_period, now - object_period)
             if self.snapshots is not None and scene.time_s >= next_snapshot:
                 snapshot_index += 1
@@ -273,6 +277,21 @@ class SimLoop:
                 time.sleep(delay)
         notifier.stopping()
         self.shutdown(state_pub)
+
+    def _publish(self, pub, make, key: str) -> None:
+        """Publish ``make()``; a state the wire protocol cannot carry is counted, not fatal.
+
+        A ball flung off the hand (a physics event: the grasp lost) moves faster or farther
+        than the protocol's bounds; the sim goes on, says so in ``status/sim`` and the log.
+        """
+        try:
+            msg = make()
+        except ValidationError as error:
+            self.unpublishable[key] = self.unpublishable.get(key, 0) + 1
+            self.errors_log.warning(key, "%s not published: %s", key, error)
+            return
+        pub.put(msg)
+        self.published[key] += 1
 
     def shutdown(self, state_pub) -> None:
         """Stop the rollers, let them spin down, publish a last joint state."""

@@ -147,3 +147,31 @@ def test_gui_without_a_display_is_a_clear_error() -> None:
     )
     assert proc.returncode == 2, proc.stderr
     assert "--gui needs a display" in proc.stderr
+
+
+def test_a_flung_ball_is_counted_not_fatal() -> None:
+    """Ground truth beyond the protocol's bounds (20 m/s): not published, counted, degraded."""
+    import pybullet
+
+    from rollerctl.transport import MessagePublisher
+    from sim.process import SimLoop, build_parser
+    from sim.scene import ObjectSpec, Scene
+
+    scene = Scene(ObjectSpec.sphere())
+    key = f"test/flung{_free_port()}/sim/object"
+    with open_session(make_config()) as session:
+        truth, _sub = subscribe_latest(session, key, ObjectState)
+        pub = MessagePublisher(session, key)
+        try:
+            loop = SimLoop(scene, build_parser().parse_args([]))
+            loop._publish(pub, loop.object_state, "sim_object")
+            assert truth.wait(5.0) is not None and loop.status().state == "ok"
+            pybullet.resetBaseVelocity(scene.object, [20.0, 0, 0], physicsClientId=scene.client)
+            loop._publish(pub, loop.object_state, "sim_object")  # no exception: the sim goes on
+            time.sleep(0.2)
+            assert truth.received == 1
+            status = loop.status()
+            assert status.counters["unpublishable_sim_object"] == 1.0
+            assert status.state == "degraded"
+        finally:
+            scene.close()
