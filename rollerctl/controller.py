@@ -51,8 +51,6 @@ from rollerctl.params import FINGERS, JOINT_NAMES, NOMINAL_SPHERE
 N_Q = 9  # joint rates θ̇
 N_NU = 6  # object twist ν = (v, ω) of the centre, in G
 N_X = N_Q + N_NU
-#: Upper bound of the equality rows: 9 fixed joints + 3 soft contacts × 4 + 1 sync row.
-N_EQ_MAX = N_Q + 3 * 4 + 1
 ROWS_PER_CONTACT = 5  # x, y, z (linear slip in G), spin, normal
 _EYE_ROWS = np.arange(3)
 _EYE_COLS = np.arange(N_Q, N_Q + 3)
