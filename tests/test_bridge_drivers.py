@@ -84,11 +84,14 @@ def test_xm430_command_scaling_and_state(dxl):
         "proximal_3": JointTarget(-0.2, 0.0, 0.0),  # effort 0: the configured default 1 N·m
     }
     deadline = time.monotonic() + 3.0
+    state: dict = {}
     while time.monotonic() < deadline:
         driver.write(targets)
-        state = driver.read()
-        if all(abs(state[n].position_rad - t.position_rad) < 0.01 for n, t in targets.items()):
-            break
+        reading = driver.read()  # {} for a lost reply (counted): read again
+        if len(reading) == 3:
+            state = reading
+            if all(abs(state[n].position_rad - t.position_rad) < 0.01 for n, t in targets.items()):
+                break
         time.sleep(0.002)
     servos = _servos(emu)
     pulse = lambda rad: 2048 + round(rad * 4096 / (2 * math.pi))  # noqa: E731
