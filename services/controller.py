@@ -5,7 +5,10 @@ twist (stale after ``--twist-timeout`` → zero twist, grasp held), the latest m
 an optional external pose, runs one :meth:`rollerctl.controller.Controller.step`, and
 publishes ``cmd/joints`` and, at ``--object-rate``, ``state/object``. Nothing inside a tick
 waits on the network: subscribers only store their latest sample. A tick that raises is
-counted and answered with a hold command (rollers stopped, joints where they are).
+counted and answered with a hold command (rollers stopped, joints where they are). Each
+tick integrates (odometry, joint references) the time since the previous one, up to 0.1 s:
+a tick that comes late after a stall catches the motion up instead of losing it (PPx R_X,
+on position-controlled pivots, lost 5–10 % on a machine that descheduled the process).
 
 ``status/controller`` carries the achieved rate, missed deadlines, the QP status and
 iterations, the configuration and transition progress, the twist remainder and the reject
@@ -38,6 +41,9 @@ from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 
 COMPONENT = "controller"
+#: Longest period [s] a tick integrates over (odometry, joint references): a tick that comes
+#: late after a stall integrates the time that passed, up to this (the state timeout).
+MAX_TICK_PERIOD_S = 0.1
 log = logging.getLogger("rollerctl.controller")
 
 
@@ -181,6 +187,7 @@ class ControllerService:
         modes_seen = 0
         next_tick = time.monotonic()
         last_state: JointState | None = None
+        last_step: float | None = None  # monotonic time of the last controller step
         while not node.stop.is_set():
             now = time.monotonic()
             if now < next_tick:
@@ -197,6 +204,7 @@ class ControllerService:
             if state is None:
                 self.stats.waiting_state_ticks += 1
                 self.stats.detail = "waiting for state/joints"
+                last_step = None
                 continue
             last_state = state
             if mode_in.received != modes_seen:
@@ -211,8 +219,13 @@ class ControllerService:
             else:
                 twist_G = np.array([*twist.linear, *twist.angular])
             measured = pose_in.get_fresh(0.1) if args.use_measured_pose else None
+            # The period this tick integrates over is the time since the last step, not the
+            # nominal one: after a stall (a descheduled process, a slow tick) the joint
+            # references and the odometry catch up instead of losing the motion.
+            period_s = self.dt_s if last_step is None else min(now - last_step, MAX_TICK_PERIOD_S)
+            last_step = now
             try:
-                cmd, obj = self._tick(state, twist_G, measured)
+                cmd, obj = self._tick(state, twist_G, measured, max(period_s, 1e-4))
             except Exception as error:  # a tick never takes the service down
                 self.stats.tick_errors += 1
                 self.stats.detail = f"tick error: {error}"
@@ -245,7 +258,7 @@ class ControllerService:
             log.info("configuration goal -> %s", mode)
 
     def _tick(
-        self, state: JointState, twist_G: np.ndarray, measured: ObjectState | None
+        self, state: JointState, twist_G: np.ndarray, measured: ObjectState | None, dt_s: float
     ) -> tuple[JointCommand, ObjectState]:
         by_name = state.as_dict()
         missing = [n for n in JOINT_NAMES if n not in by_name]
@@ -259,7 +272,7 @@ class ControllerService:
             )
         weights = coupling_weights(self.controller.active, twist_G)
         cmd_out, diag = self.controller.step(
-            MeasuredJoints(theta, theta_dot), Target(twist_G, self.goal, weights), self.dt_s
+            MeasuredJoints(theta, theta_dot), Target(twist_G, self.goal, weights), dt_s
         )
         s = self.stats
         if diag.status != "solved" and s.qp_status == "solved":
