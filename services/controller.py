@@ -6,7 +6,7 @@ an optional external pose, runs one :meth:`rollerctl.controller.Controller.step`
 publishes ``cmd/joints`` and, at ``--object-rate``, ``state/object``. Nothing inside a tick
 waits on the network: subscribers only store their latest sample. A tick that raises is
 counted and answered with a hold command (rollers stopped, joints where they are). Each
-tick integrates (odometry, joint references) the time since the previous one, up to 0.1 s:
+tick integrates (odometry, joint references) the time since the previous one, up to 30 ms:
 a tick that comes late after a stall catches the motion up instead of losing it (PPx R_X,
 on position-controlled pivots, lost 5–10 % on a machine that descheduled the process).
 
@@ -42,8 +42,10 @@ from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 
 COMPONENT = "controller"
 #: Longest period [s] a tick integrates over (odometry, joint references): a tick that comes
-#: late after a stall integrates the time that passed, up to this (the state timeout).
-MAX_TICK_PERIOD_S = 0.1
+#: late after a stall integrates the time that passed, up to this. Bounded so that the jump
+#: of a proximal reference (≤ 7°/s × 30 ms = 0.2°) stays well inside the 1° preload: with
+#: 0.1 s the squeeze let go in VVH.
+MAX_TICK_PERIOD_S = 0.03
 log = logging.getLogger("rollerctl.controller")
 
 
