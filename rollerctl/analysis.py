@@ -27,6 +27,7 @@ from rollerctl.configurations import (
     nominal_grasp_with,
 )
 from rollerctl.contact import Sphere, contacts, pose_from_position
+from rollerctl.control.roles import CONTROL_ROLES, Role
 from rollerctl.grasp import ContactType, build_grasp
 from rollerctl.model import HandModel, index_of
 from rollerctl.params import NOMINAL_SPHERE, joint_name
@@ -43,18 +44,47 @@ PAPER_TABLE_II: dict[str, dict[str, str]] = {
     "HHH": {"TZ": "pure"},
 }
 
+_SUPPORT_DRAG = (
+    "finger 3 is a support (CONTROL_ROLES): it constrains only its normal velocity (its "
+    "slip and spin are penalised, not forbidden), so T_X with R_Y, a spin of the ball about "
+    "finger 3's normal, is reachable at the support's cost; with a soft finger 3 (variant "
+    "below) it is none"
+)
+_POINT_SPIN = (
+    "VVH's contacts are point contacts (CONTROL_ROLES): they transmit no spin, so twists "
+    "that spin the ball about a contact normal become reachable; with soft fingers "
+    "(variant below) they are none"
+)
 #: Where the model is expected to differ from the paper, and why (docs/kinematics.md).
 EXPECTED_DIFFERENCES: dict[tuple[str, str], str] = {
-    ("VVV", "TY"): "finger 3 must retreat along Y; its proximal arc lifts its contact by "
-    "(b + r)/a per unit retreat, which only an R_X could absorb, and the soft contacts of "
-    "fingers 1 and 2 forbid R_X (spin about their X normals). Pure with finger 3 as a "
-    "support (variant below)",
+    ("VVV", "TX"): _SUPPORT_DRAG,
+    ("VVV", "RY"): _SUPPORT_DRAG,
+    ("HHH", "TX"): _SUPPORT_DRAG,
+    ("HHH", "RY"): _SUPPORT_DRAG,
+    ("VVH", "TX"): _POINT_SPIN,
+    ("VVH", "RY"): _POINT_SPIN,
+    ("VVH", "RZ"): _POINT_SPIN,
     ("VVH", "TY"): "contacts 1 and 2 lie off the X axis (Fig. 5 pose), so a Y translation "
     "has a normal part at them; the proximal arcs that supply it lift the contacts, coupling "
     "T_Z and R_X. Pure at the on-axis pose (variant below)",
 }
 
 _TOL = 1e-7
+
+#: The kinematic contact model of each controller role: a driving soft finger transmits
+#: spin (its spin is only penalised in the QP, but a reachable twist must not need it), a
+#: point contact does not, a support constrains its normal velocity only.
+ROLE_CONTACT: dict[Role, ContactType] = {
+    Role.DRIVE: ContactType.SOFT,
+    Role.DRIVE_POINT: ContactType.POINT,
+    Role.SUPPORT: ContactType.SUPPORT,
+}
+
+
+def control_contact_types(name: str) -> dict[int, ContactType]:
+    """The contact types the controller uses in configuration ``name`` (CONTROL_ROLES)."""
+    roles = CONTROL_ROLES[name]
+    return {i: ROLE_CONTACT[r] for i, r in roles.items() if r in ROLE_CONTACT}
 
 
 @dataclass(frozen=True)
@@ -97,14 +127,15 @@ def reachable_twists(
     """Orthonormal basis (6×k) of the object twists the configuration produces at its grasp.
 
     The grasp defaults to the configuration's nominal grasp (for VVH: the ball displaced
-    along Y by finger 3, as in Fig. 5), the contact types to the configuration's.
+    along Y by finger 3, as in Fig. 5), the contact types to the controller's
+    (:func:`control_contact_types`).
     """
     model = model or HandModel()
     config = configuration(name)
     grasp = grasp or nominal_grasp(name, radius, model=model)
     pose = pose_from_position(grasp.object_position_G)
     cs = contacts(model, grasp.q, Sphere(radius), pose)
-    gm = build_grasp(model, cs, types or config.contact_types(), grasp.object_position_G)
+    gm = build_grasp(model, cs, types or control_contact_types(name), grasp.object_position_G)
     e = joint_basis(config)
     a = np.hstack((gm.J_h @ e, -gm.G_T))
     _, s, vt = np.linalg.svd(a)
@@ -144,13 +175,14 @@ def dof_table(
 
 
 def variants(model: HandModel | None = None, radius: float = NOMINAL_SPHERE.radius):
-    """The stated changes that recover the paper's two pure T_Y: name -> classification.
+    """What-if contact models and poses against the controller's: name -> classification.
 
-    - VVV with finger 3 as a support contact (it stabilises, as in Fig. 5);
+    - soft fingers everywhere (the paper's contact model; VVV T_Y is then none: finger 3's
+      proximal arc lifts its contact by (b + r)/a per unit retreat, which only an R_X could
+      absorb, and the soft contacts of fingers 1 and 2 forbid it);
     - VVH at the on-axis pose (ball centred on the X axis, finger 3 just touching).
     """
     model = model or HandModel()
-    support3 = {1: ContactType.SOFT, 2: ContactType.SOFT, 3: ContactType.SUPPORT}
     on_axis = nominal_grasp_with(
         "VVH",
         radius,
@@ -159,8 +191,11 @@ def variants(model: HandModel | None = None, radius: float = NOMINAL_SPHERE.radi
         conditions=("gap1", "gap3", "axial1"),
         fixed={"y": 0.0},
     )
+    soft = {1: ContactType.SOFT, 2: ContactType.SOFT, 3: ContactType.SOFT}
     return {
-        "VVV, finger 3 support": classify(reachable_twists("VVV", model, radius, types=support3)),
+        "VVV, soft fingers": classify(reachable_twists("VVV", model, radius, types=soft)),
+        "VVH, soft fingers": classify(reachable_twists("VVH", model, radius, types=soft)),
+        "HHH, soft fingers": classify(reachable_twists("HHH", model, radius, types=soft)),
         "VVH, ball on the X axis": classify(reachable_twists("VVH", model, radius, grasp=on_axis)),
     }
 
@@ -276,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write("\n")
     else:
         print(render_table(table))
-        print("\nstated changes that recover the paper's entries:")
+        print("\nwhat-if contact models and poses:")
         for label, res in variants(radius=args.radius).items():
             cells = " ".join(f"{a}:{_cell(res[a])}" for a in AXES)
             print(f"  {label:<26} {cells}")

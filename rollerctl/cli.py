@@ -7,7 +7,7 @@ import sys
 
 # name -> (module exposing ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("rollerctl.demo", "headless demo: sim + controller + scripted manipulation"),
+    "demo": ("rollerctl.commands.demo", "headless demo: sim + controller + scripted manipulation"),
     "sim": ("sim.process", "headless PyBullet simulator of the hand (stands in for the bridge)"),
     "controller": ("services.controller", "the per-tick QP controller service"),
     "bridge": ("services.bridge", "hardware bridge: Dynamixel bus + roller/pivot microcontroller"),
@@ -15,7 +15,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "mode": ("rollerctl.commands.mode", "switch the manipulation configuration (Table II)"),
     "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
-    "bench": ("rollerctl.bench", "controller tick benchmark against qpsolvers and pink"),
+    "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
 }
 
 

@@ -21,9 +21,12 @@ import numpy as np
 from rollerctl.contact import Sphere, contacts, pose_from_position
 from rollerctl.exceptions import NoContactSolution, UnknownConfiguration
 from rollerctl.grasp import ContactType
-from rollerctl.messages import MODES  # the wire protocol's list: one source
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel, index_of
 from rollerctl.params import FINGERS, NOMINAL_SPHERE, joint_name
+
+#: The manipulation configurations of the paper's Table II (``x`` = finger not used); the
+#: wire protocol's ``cmd/mode`` accepts exactly these names.
+MODES: tuple[str, ...] = ("HHx", "VVx", "PPx", "VVH", "VVV", "HHH")
 
 #: Pivot angle [rad] of an H roller per finger (finger 2's range is [-90°, 0°]).
 H_PIVOT_RAD: dict[int, float] = {1: math.pi / 2, 2: -math.pi / 2, 3: math.pi / 2}

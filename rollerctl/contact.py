@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.exceptions import ContactError, NoContactSolution
+from rollerctl.linalg import clamp, row_dot
 from rollerctl.model import HandModel
 from rollerctl.params import FINGERS
 
@@ -48,8 +49,62 @@ class Contact:
     on_side: bool
 
 
+@dataclass(frozen=True)
+class RollerContacts:
+    """K roller-object contacts at once, one row per contact, every vector in G.
+
+    The vectorised form of :class:`Contact` (same fields, stacked); ``contact(k)`` and
+    ``as_dict()`` give the per-contact view.
+    """
+
+    fingers: tuple[int, ...]
+    point_G: np.ndarray  # (K, 3)
+    object_point_G: np.ndarray  # (K, 3)
+    normal_G: np.ndarray  # (K, 3)
+    gap_m: np.ndarray  # (K,)
+    axial_m: np.ndarray  # (K,)
+    on_side: np.ndarray  # (K,) bool
+
+    def contact(self, k: int) -> Contact:
+        """The k-th contact (row k) as a :class:`Contact`."""
+        return Contact(
+            finger=self.fingers[k],
+            point_G=self.point_G[k].copy(),
+            object_point_G=self.object_point_G[k].copy(),
+            normal_G=self.normal_G[k].copy(),
+            gap_m=float(self.gap_m[k]),
+            axial_m=float(self.axial_m[k]),
+            on_side=bool(self.on_side[k]),
+        )
+
+    def as_dict(self) -> dict[int, Contact]:
+        """Every contact, by finger."""
+        return {i: self.contact(k) for k, i in enumerate(self.fingers)}
+
+
 class ObjectShape(Protocol):
-    """An object the hand can hold: it computes its contact with a roller."""
+    """An object the hand can hold: it computes its contacts with the rollers."""
+
+    def contacts_with_rollers(
+        self,
+        object_pose_G: pin.SE3,
+        roller_centres_G: np.ndarray,
+        roller_axes_G: np.ndarray,
+        radius_m: float,
+        length_m: float,
+        fingers: tuple[int, ...],
+    ) -> RollerContacts:
+        """Closest points, normals and signed distances to K rollers (finite cylinders).
+
+        Args:
+            object_pose_G: the object's pose in G.
+            roller_centres_G: roller centres C_i (K, 3) [m].
+            roller_axes_G: roller axes Z_C (K, 3), unit.
+            radius_m: roller radius r.
+            length_m: roller length L.
+            fingers: the finger of each row.
+        """
+        ...
 
     def contact_with_roller(
         self,
@@ -59,7 +114,7 @@ class ObjectShape(Protocol):
         length_m: float,
         finger: int,
     ) -> Contact:
-        """Closest points, normal and signed distance to the roller (a finite cylinder)."""
+        """One contact: :meth:`contacts_with_rollers` for the roller at ``roller_pose_G``."""
         ...
 
 
@@ -69,6 +124,62 @@ class Sphere:
 
     radius_m: float
 
+    def contacts_with_rollers(
+        self,
+        object_pose_G: pin.SE3,
+        roller_centres_G: np.ndarray,
+        roller_axes_G: np.ndarray,
+        radius_m: float,
+        length_m: float,
+        fingers: tuple[int, ...],
+    ) -> RollerContacts:
+        """Exact contacts of the sphere with K finite cylinders (side, rim or end cap).
+
+        On the side (|axial| <= L/2) the normal is radial and the gap is Eq. 1's
+        ``ρ − r − R``; beyond an end, the closest point of the solid cylinder is on the end
+        cap disc or its rim.
+
+        Raises:
+            ContactError: the centre lies on a roller axis.
+        """
+        centre = object_pose_G.translation
+        rel = centre - roller_centres_G
+        axial = row_dot(rel, roller_axes_G)
+        radial = rel - axial[:, None] * roller_axes_G
+        rho = np.sqrt(row_dot(radial, radial))
+        if rho.min() < 1e-12:
+            finger = fingers[int(np.argmin(rho))]
+            raise ContactError(f"finger {finger}: object centre on the roller axis")
+        radial_dir = radial / rho[:, None]
+        half = 0.5 * length_m
+        on_side = np.abs(axial) <= half
+        point = roller_centres_G + axial[:, None] * roller_axes_G + radius_m * radial_dir
+        normal = radial_dir
+        gap = rho - radius_m - self.radius_m
+        off = ~on_side
+        if off.any():
+            # The closest point of the solid cylinder: on the end cap disc or its rim.
+            foot = (
+                roller_centres_G[off]
+                + clamp(axial[off], -half, half)[:, None] * roller_axes_G[off]
+                + np.minimum(rho[off], radius_m)[:, None] * radial_dir[off]
+            )
+            d = centre - foot
+            dist = np.sqrt(row_dot(d, d))
+            point, normal, gap = point.copy(), normal.copy(), gap.copy()
+            point[off] = foot
+            normal[off] = d / dist[:, None]
+            gap[off] = dist - self.radius_m
+        return RollerContacts(
+            fingers=tuple(fingers),
+            point_G=point,
+            object_point_G=centre - self.radius_m * normal,
+            normal_G=normal,
+            gap_m=gap,
+            axial_m=axial,
+            on_side=on_side,
+        )
+
     def contact_with_roller(
         self,
         object_pose_G: pin.SE3,
@@ -77,40 +188,15 @@ class Sphere:
         length_m: float,
         finger: int = 0,
     ) -> Contact:
-        """Exact contact of the sphere with a finite cylinder (side, rim or end cap)."""
-        centre = object_pose_G.translation
-        c = roller_pose_G.translation
-        axis = roller_pose_G.rotation[:, 2]
-        rel = centre - c
-        axial = float(axis @ rel)
-        radial = rel - axial * axis
-        rho = float(np.linalg.norm(radial))
-        half = 0.5 * length_m
-        on_side = abs(axial) <= half
-        if rho < 1e-12:
-            raise ContactError(f"finger {finger}: object centre on the roller axis")
-        radial_dir = radial / rho
-        if on_side:
-            normal = radial_dir
-            point = c + axial * axis + radius_m * radial_dir
-            gap = rho - radius_m - self.radius_m
-        else:
-            # Closest point of the solid cylinder: on the end cap disc or its rim.
-            foot = c + np.clip(axial, -half, half) * axis + min(rho, radius_m) * radial_dir
-            d = centre - foot
-            dist = float(np.linalg.norm(d))
-            normal = d / dist
-            point = foot
-            gap = dist - self.radius_m
-        return Contact(
-            finger=finger,
-            point_G=point,
-            object_point_G=centre - self.radius_m * normal,
-            normal_G=normal,
-            gap_m=float(gap),
-            axial_m=axial,
-            on_side=on_side,
-        )
+        """Exact contact of the sphere with one finite cylinder (side, rim or end cap)."""
+        return self.contacts_with_rollers(
+            object_pose_G,
+            roller_pose_G.translation[None, :],
+            roller_pose_G.rotation[:, 2][None, :],
+            radius_m,
+            length_m,
+            (finger,),
+        ).contact(0)
 
 
 def infinite_roller_gap(
@@ -146,13 +232,14 @@ def contacts(
     """Contacts of the given fingers' rollers with the object at joint angles ``theta``."""
     if update:
         model.update(theta)
+    if not fingers:
+        return {}
+    k = model.roller_kinematics().rows(fingers)
     p = model.params
-    return {
-        i: shape.contact_with_roller(
-            object_pose_G, model.roller_placement(i), p.roller_radius, p.roller_length, i
-        )
-        for i in fingers
-    }
+    found = shape.contacts_with_rollers(
+        object_pose_G, k.centres_G, k.axes_G, p.roller_radius, p.roller_length, fingers
+    )
+    return found.as_dict()
 
 
 def solve_proximal(

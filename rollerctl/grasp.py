@@ -29,6 +29,7 @@ from enum import Enum
 import numpy as np
 
 from rollerctl.contact import Contact
+from rollerctl.linalg import skew
 from rollerctl.model import HandModel
 
 
@@ -43,11 +44,6 @@ class ContactType(Enum):
     def rows(self) -> int:
         """Number of constrained components."""
         return {ContactType.POINT: 3, ContactType.SOFT: 4, ContactType.SUPPORT: 1}[self]
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    """Matrix of the cross product: ``skew(a) @ b == a × b``."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def contact_frame(normal_G: np.ndarray) -> np.ndarray:
@@ -70,20 +66,36 @@ def selection(kind: ContactType, frame: np.ndarray) -> np.ndarray:
     return np.hstack((frame[:, 2], zero))[None, :]
 
 
+def roller_point_jacobians(
+    roller_jacobians: np.ndarray, roller_centres_G: np.ndarray, points_G: np.ndarray
+) -> np.ndarray:
+    """``J_full`` (K, 6, 9) of the rollers' material points at ``points_G`` (K, 3): [v_p; ω].
+
+    ``roller_jacobians`` (K, 6, 9) are the roller frames' LOCAL_WORLD_ALIGNED Jacobians at
+    their centres ``roller_centres_G`` (K, 3); the linear part shifts by −[p − C]× J_ω.
+    """
+    out = roller_jacobians.copy()
+    out[:, :3] -= skew(points_G - roller_centres_G) @ roller_jacobians[:, 3:]
+    return out
+
+
+def object_point_maps(points_G: np.ndarray, centre_G: np.ndarray) -> np.ndarray:
+    """``G_fullᵀ`` (K, 6, 6): the object's twist at ``points_G`` (K, 3) from its centre twist."""
+    out = np.zeros((len(points_G), 6, 6))
+    out[:, range(6), range(6)] = 1.0
+    out[:, :3, 3:] = -skew(points_G - centre_G)
+    return out
+
+
 def roller_point_jacobian(model: HandModel, finger: int, point_G: np.ndarray) -> np.ndarray:
     """Full 6×9 Jacobian of the roller's material point at ``point_G``: [v_p; ω] in G."""
-    j = model.roller_jacobian(finger)
     c = model.roller_placement(finger).translation
-    out = j.copy()
-    out[:3] -= skew(point_G - c) @ j[3:]
-    return out
+    return roller_point_jacobians(model.roller_jacobian(finger)[None], c[None], point_G[None])[0]
 
 
 def object_point_map(point_G: np.ndarray, centre_G: np.ndarray) -> np.ndarray:
     """Full 6×6 ``G_fullᵀ``: the object's twist at ``point_G`` from its centre twist."""
-    out = np.eye(6)
-    out[:3, 3:] = -skew(point_G - centre_G)
-    return out
+    return object_point_maps(np.asarray(point_G)[None], centre_G)[0]
 
 
 @dataclass

@@ -47,11 +47,10 @@ from typing import Any, TypeVar
 
 import msgspec
 
+from rollerctl.configurations import MODES
 from rollerctl.exceptions import ValidationError
 from rollerctl.params import JOINT_NAMES, limits_of
 
-# Manipulation configurations of the paper's Table II (x = finger not used).
-MODES: tuple[str, ...] = ("HHx", "VVx", "PPx", "VVH", "VVV", "HHH")
 # Component health states carried by Status.
 STATES: tuple[str, ...] = ("ok", "degraded", "fault")
 # Object-state sources with a fixed meaning; any other non-empty name is a sensor.

@@ -45,6 +45,22 @@ PIVOT_IDX = np.array([index_of(joint_name("pivot", i)) for i in FINGERS])
 ROLLER_IDX = np.array([index_of(joint_name("roller", i)) for i in FINGERS])
 
 
+@dataclass(frozen=True)
+class RollerKinematics:
+    """The roller frames C_1..C_3 in G at one joint configuration (rows in FINGERS order)."""
+
+    centres_G: np.ndarray  # (3, 3) [m]
+    axes_G: np.ndarray  # (3, 3) roller axes Z_C, unit
+    jacobians: np.ndarray  # (3, 6, 9) LOCAL_WORLD_ALIGNED: [v_C; ω] in G per joint rate
+
+    def rows(self, fingers: tuple[int, ...]) -> RollerKinematics:
+        """The same for a subset of fingers (rows in the order given)."""
+        if fingers == FINGERS:
+            return self
+        k = [i - 1 for i in fingers]
+        return RollerKinematics(self.centres_G[k], self.axes_G[k], self.jacobians[k])
+
+
 class HandModel:
     """The hand's kinematics, loaded from the URDF, plus the parameters it was built from.
 
@@ -128,6 +144,17 @@ class HandModel:
         return pin.getFrameJacobian(
             self.model, self.data, self.roller_frame[finger], pin.LOCAL_WORLD_ALIGNED
         )
+
+    def roller_kinematics(self) -> RollerKinematics:
+        """Placements and Jacobians of the three roller frames (after :meth:`update`)."""
+        placements = np.array([self.data.oMf[f].homogeneous for f in self.roller_frames])
+        jacobians = np.array(
+            [
+                pin.getFrameJacobian(self.model, self.data, f, pin.LOCAL_WORLD_ALIGNED)
+                for f in self.roller_frames
+            ]
+        )
+        return RollerKinematics(placements[:, :3, 3], placements[:, :3, 2], jacobians)
 
     def clip_to_limits(self, theta: np.ndarray) -> np.ndarray:
         """Joint angles clipped to the URDF position limits (rollers unbounded)."""

@@ -1,9 +1,10 @@
 """Controller and PyBullet scene in one process, in lockstep: a deterministic closed loop.
 
-The same pieces as the processes, without the network: the controller of
-:mod:`rollerctl.controller` ticks every ``control_period_s``; its command goes through the
-same wire message and the same :func:`sim.process.targets_from_command` as over Zenoh; the
-scene steps the physics in between. The controller sees only joint states (odometry); the
+The same pieces as the processes, without the network: the controller service's
+:class:`services.control_loop.ControlLoop`, on the simulation's clock, ticks every
+``control_period_s`` on the scene's joint state as a wire message; its command goes through
+the same :func:`sim.process.targets_from_command` as over Zenoh; the scene steps the physics
+in between. The controller sees only joint states (odometry); the
 ground truth only measures. Used by tests "in simulation" and for quick experiments::
 
     loop = Lockstep("VVV")
@@ -12,19 +13,19 @@ ground truth only measures. Used by tests "in simulation" and for quick experime
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
-from rollerctl.configurations import coupling_weights, nominal_grasp
+from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
-from rollerctl.controller import Controller, Diagnostics, JointState, Target
+from rollerctl.control import Controller, Diagnostics
 from rollerctl.grasp_force import uniform_grip
-from rollerctl.messages import JointCommand
+from rollerctl.messages import JointState
 from rollerctl.model import HandModel
-from rollerctl.params import NOMINAL_SPHERE
+from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
+from services.control_loop import ControlLoop
 from sim.process import targets_from_command
 from sim.scene import ObjectSpec, Scene
 
@@ -69,34 +70,49 @@ class Lockstep:
         self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
         model = HandModel()
         efforts = None if grip_effort is None else uniform_grip(model, grip_effort)
-        self.controller = Controller(
+        controller = Controller(
             model, mode, shape=Sphere(radius_m), object_mass_kg=mass_kg, effort_limits=efforts
         )
         self.dt_s = control_period_s
         self.substeps = max(1, round(control_period_s / self.scene.timestep_s))
-        self.mode = mode
+        self.loop = ControlLoop(
+            controller,
+            control_period_s,
+            clock=lambda: self.scene.time_s,
+        )
         self.last: Diagnostics | None = None
 
-    def tick(self, twist_G: np.ndarray) -> Diagnostics:
+    @property
+    def controller(self) -> Controller:
+        """The loop's controller."""
+        return self.loop.controller
+
+    @property
+    def mode(self) -> str:
+        """The goal configuration."""
+        return self.loop.goal
+
+    @mode.setter
+    def mode(self, name: str) -> None:
+        self.loop.set_mode(name)
+
+    def tick(self, twist_G: np.ndarray) -> Diagnostics | None:
         """One control tick followed by the physics steps of one control period."""
         js = self.scene.joint_state()
-        twist = np.asarray(twist_G, dtype=float)
-        cmd, diag = self.controller.step(
-            JointState(js.position_rad, js.velocity_rad_s),
-            Target(twist, self.mode, coupling_weights(self.controller.active, twist)),
-            self.dt_s,
+        now = self.scene.time_s
+        state = JointState(
+            name=list(JOINT_NAMES),
+            position=js.position_rad.tolist(),
+            velocity=js.velocity_rad_s.tolist(),
+            effort=js.effort.tolist(),
+            stamp=now,
         )
-        msg = JointCommand(
-            name=list(cmd.names),
-            position=cmd.position_rad.tolist(),
-            velocity=cmd.velocity_rad_s.tolist(),
-            effort=cmd.effort.tolist(),
-            stamp=time.time(),
-        )
-        self.scene.command(targets_from_command(msg), self.scene.time_s)
+        out = self.loop.tick(state, now, np.asarray(twist_G, dtype=float), now)
+        if out.command is not None:
+            self.scene.command(targets_from_command(out.command), now)
         self.scene.step(self.substeps)
-        self.last = diag
-        return diag
+        self.last = out.diagnostics
+        return out.diagnostics
 
     def run(self, twist_G: np.ndarray, duration_s: float, mode: str | None = None) -> Trace:
         """Hold ``twist_G`` for ``duration_s`` (in ``mode`` if given); the trace of it."""
@@ -110,7 +126,8 @@ class Lockstep:
             trace.t_s.append(self.scene.time_s)
             trace.position_G.append(np.array(o.position_m))
             trace.rotation_G.append(pin.Quaternion(w, x, y, z).normalized().matrix())
-            trace.estimate_G.append(diag.object_pose_G.translation.copy())
-            trace.twist_qp.append(diag.twist.copy())
-            trace.status.append(diag.status)
+            pose = self.controller.object_pose_G
+            trace.estimate_G.append(pose.translation.copy())
+            trace.twist_qp.append(diag.twist.copy() if diag is not None else np.zeros(6))
+            trace.status.append(diag.status if diag is not None else "no command")
         return trace

@@ -1,5 +1,6 @@
 """Shared fixtures: free loopback ports and a Zenoh hub session (multicast off, loopback).
 
+- ``model``: the hand model (one per session).
 - ``free_port``: a TCP port on 127.0.0.1 that was free a moment ago.
 - ``zenoh_hub``: an open session listening on ``tcp/127.0.0.1:PORT``; other sessions and
   subprocesses join with ``--connect hub.endpoint`` (see :class:`ZenohHub`).
@@ -14,6 +15,7 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
+from rollerctl.model import HandModel
 from rollerctl.transport import make_config
 
 
@@ -48,6 +50,12 @@ class ZenohHub:
     def close(self) -> None:
         """Close the hub session."""
         self.session.close()
+
+
+@pytest.fixture(scope="session")
+def model() -> HandModel:
+    """The hand model, loaded once (tests that write its data re-update it first)."""
+    return HandModel()
 
 
 @pytest.fixture

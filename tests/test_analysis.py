@@ -19,13 +19,15 @@ from rollerctl.analysis import (
 from rollerctl.configurations import MODES
 from rollerctl.model import HandModel
 
-# The documented expectation (docs/kinematics.md): the paper's Table II, except the two
-# cells listed in EXPECTED_DIFFERENCES, with the kind the model derives for them.
+# The documented expectation (docs/kinematics.md): the paper's Table II, except the cells
+# listed in EXPECTED_DIFFERENCES, with the kind the model derives for them under the
+# controller's contact roles.
 EXPECTED: dict[str, dict[str, str]] = {
     name: {axis: paper_kind(name, axis) for axis in AXES} for name in MODES
 }
-EXPECTED["VVV"]["TY"] = "none"
-EXPECTED["VVH"]["TY"] = "coupled"
+EXPECTED["VVV"] |= {"TX": "coupled", "RY": "coupled"}  # finger 3, a support, spins
+EXPECTED["HHH"] |= {"TX": "pure", "RY": "pure"}
+EXPECTED["VVH"] |= {"TX": "coupled", "TY": "coupled", "RY": "coupled", "RZ": "coupled"}
 
 
 @pytest.fixture(scope="module")
@@ -54,11 +56,15 @@ def test_couplings_name_the_papers_subscripts(table):
                 assert entry.split(":")[1] in table[name][axis].coupled_with, (name, axis)
 
 
-def test_stated_changes_recover_the_papers_pure_ty():
-    """VVV with finger 3 as support, and VVH on the X axis, make T_Y pure as the paper says."""
+def test_the_controller_roles_give_vvv_its_ty_and_the_variants_explain_the_rest(table):
+    """VVV T_Y is pure with the controller's support (none with soft fingers everywhere)."""
+    assert table["VVV"]["TY"].kind == "pure" and table["VVV"]["RZ"].kind == "pure"
     v = variants(HandModel())
-    assert v["VVV, finger 3 support"]["TY"].kind == "pure"
-    assert v["VVV, finger 3 support"]["RZ"].kind == "pure"
+    assert v["VVV, soft fingers"]["TY"].kind == "none"
+    for name in ("VVV", "HHH"):  # the support's spin is what makes T_X / R_Y reachable
+        assert v[f"{name}, soft fingers"]["TX"].kind == "none"
+    for axis in ("TX", "RY", "RZ"):  # VVH's point contacts are what let the ball spin
+        assert v["VVH, soft fingers"][axis].kind == "none"
     assert v["VVH, ball on the X axis"]["TY"].kind == "pure"
 
 
@@ -99,4 +105,4 @@ def test_cli_table_marks_every_difference():
         timeout=60,
     ).stdout
     assert out.count("*") >= 2 * len(EXPECTED_DIFFERENCES)
-    assert "VVV TY" in out and "VVH TY" in out
+    assert all(f"{name} {axis}:" in out for name, axis in EXPECTED_DIFFERENCES)

@@ -15,25 +15,20 @@ import pytest
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
-from rollerctl.controller import (
+from rollerctl.control import (
     Controller,
     ControllerSettings,
     JointState,
     Target,
 )
 from rollerctl.grasp import ContactType
-from rollerctl.model import HandModel
-from rollerctl.odometry import KinematicPlant, integrate_pose
+from rollerctl.kinematic_plant import KinematicPlant
+from rollerctl.odometry import integrate_pose
 from rollerctl.params import NOMINAL_SPHERE
 
 R = NOMINAL_SPHERE.radius
 SOFT12 = {1: ContactType.SOFT, 2: ContactType.SOFT}
 POINT123 = {1: ContactType.POINT, 2: ContactType.POINT, 3: ContactType.POINT}
-
-
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
 
 
 def _setup(model, mode, settings=None):
@@ -52,7 +47,7 @@ def _track(model, mode, nu_d, seconds=2.0, dt=0.002, goal=None, types=SOFT12):
     gaps = []
     diag = None
     for _ in range(round(seconds / dt)):
-        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(nu_d, goal or mode), dt)
+        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(nu_d, goal or mode), dt, dt)
         assert diag.status == "solved"
         q_dot = cmd.velocity_rad_s
         plant.step(q_dot, dt, types)
@@ -105,7 +100,9 @@ def test_transition_reports_progress(model):
     q_dot = np.zeros(9)
     progress = []
     for _ in range(1000):
-        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "HHx"), 0.002)
+        cmd, diag = ctl.step(
+            JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "HHx"), 0.002, 0.002
+        )
         q_dot = cmd.velocity_rad_s
         plant.step(q_dot, 0.002, SOFT12)
         progress.append((diag.progress, diag.active))
@@ -138,7 +135,7 @@ def test_fig5_circuit_leaves_net_rx(model):
             if axis == 1:
                 v[2] = 0.0
             target = Target(np.r_[v, 0.0, 0.0, 0.0], "VVH", weights)
-            cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), target, dt)
+            cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), target, dt, dt)
             assert diag.status == "solved"
             q_dot = cmd.velocity_rad_s
             plant.step(q_dot, dt, POINT123)
@@ -173,7 +170,9 @@ def test_joining_finger_approaches_then_supports(model):
     ticks_to_active = None
     gaps3 = []
     for k in range(1500):
-        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "VVV"), 0.002)
+        cmd, diag = ctl.step(
+            JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "VVV"), 0.002, 0.002
+        )
         assert diag.status == "solved"
         q_dot = cmd.velocity_rad_s
         plant.step(q_dot, 0.002, SOFT12)
@@ -195,7 +194,9 @@ def test_leaving_finger_opens_and_holds_its_pivot(model):
     ctl, plant = _setup(model, "HHH")
     q_dot = np.zeros(9)
     for _ in range(300):
-        cmd, diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "HHx"), 0.002)
+        cmd, diag = ctl.step(
+            JointState(plant.theta_rad, q_dot), Target(np.zeros(6), "HHx"), 0.002, 0.002
+        )
         q_dot = cmd.velocity_rad_s
         plant.step(q_dot, 0.002, SOFT12)
     assert diag.active

@@ -25,11 +25,6 @@ R_ROLLER = HAND.roller_radius
 LENGTH = HAND.roller_length
 
 
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
-
-
 def random_pose(rng: np.random.Generator) -> pin.SE3:
     return pin.SE3(pin.exp3(rng.normal(size=3)), rng.uniform(-0.1, 0.1, size=3))
 

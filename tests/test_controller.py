@@ -8,8 +8,8 @@ import pytest
 
 from rollerctl.analysis import AXES, reachable_twists
 from rollerctl.configurations import MODES, nominal_grasp
-from rollerctl.contact import Sphere
-from rollerctl.controller import (
+from rollerctl.contact import Sphere, contacts
+from rollerctl.control import (
     DEFAULT_SETTINGS,
     N_NU,
     N_Q,
@@ -22,18 +22,13 @@ from rollerctl.controller import (
     solve_reference,
 )
 from rollerctl.grasp import ContactType
+from rollerctl.kinematic_plant import KinematicPlant
 from rollerctl.model import HandModel
-from rollerctl.odometry import KinematicPlant
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 
 DT = 0.001
 R = NOMINAL_SPHERE.radius
 DRIVE_TYPES = {1: ContactType.SOFT, 2: ContactType.SOFT}
-
-
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +56,9 @@ def test_problem_rows_follow_the_role_table(model, grasps):
         assert {f"noslip/{i}/{r}" for r in ("x", "y", "z")} <= set(p.eq_labels)
         assert f"noslip/{i}/spin" not in p.eq_labels
     # The drive spin rows are in the cost: a spin mismatch of fingers 1/2 costs weight·spin².
-    assert p.drive_J.shape[0] == 8  # odometry keeps [x, y, z, spin] per driving finger
-    spin_rows = np.hstack((p.drive_J[[3, 7]], -p.drive_G_T[[3, 7]]))
+    drive_J, drive_G_T, _, _ = p.odometry_rows()
+    assert drive_J.shape[0] == 8  # odometry keeps [x, y, z, spin] per driving finger
+    spin_rows = np.hstack((drive_J[[3, 7]], -drive_G_T[[3, 7]]))
     h_spin = DEFAULT_SETTINGS.drive_spin_weight * spin_rows.T @ spin_rows
     assert np.all(np.linalg.eigvalsh(p.H - h_spin) > -1e-9)
     assert "noslip/3/n" in p.eq_labels and "noslip/3/x" not in p.eq_labels
@@ -106,7 +102,7 @@ def _random_walk_states(model, grasps, rng, ticks=40):
         scale = np.array([0.05, 0.05, 0.05, 3.0, 3.0, 3.0])  # saturating on purpose
         nu_d = rng.uniform(-1, 1, 6) * scale
         for _ in range(ticks):
-            cmd, _diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(nu_d, mode), DT)
+            cmd, _diag = ctl.step(JointState(plant.theta_rad, q_dot), Target(nu_d, mode), DT, DT)
             q_dot = cmd.velocity_rad_s
             plant.step(q_dot, DT, DRIVE_TYPES)
         out.append((mode, plant.theta_rad.copy(), ctl.object_pose_G, nu_d))
@@ -123,7 +119,7 @@ def test_random_reachable_states_keep_no_slip_and_limits(model, grasps):
             nu_d = rng.uniform(-1, 1, 6) * np.array([0.05, 0.05, 0.05, 3.0, 3.0, 3.0])
             dt = float(rng.uniform(0.0005, 0.01))
             ctl = Controller(model, mode, object_pose_G=pose)
-            cmd, diag = ctl.step(JointState(theta, np.zeros(N_Q)), Target(nu_d, mode), dt)
+            cmd, diag = ctl.step(JointState(theta, np.zeros(N_Q)), Target(nu_d, mode), dt, dt)
             assert diag.status == "solved"
             p = ctl.last_problem
             x = np.concatenate((cmd.velocity_rad_s, diag.twist))
@@ -166,7 +162,7 @@ def test_pure_motions_are_produced_exactly(model, grasps, mode):
     for axis in PURE[mode]:
         nu_d = _unit(axis)
         ctl = Controller(model, mode)
-        _cmd, diag = ctl.step(JointState(grasps[mode].q, np.zeros(N_Q)), Target(nu_d, mode), DT)
+        _cmd, diag = ctl.step(JointState(grasps[mode].q, np.zeros(N_Q)), Target(nu_d, mode), DT, DT)
         assert diag.status == "solved"
         rel = np.abs(diag.remainder) / np.abs(nu_d).max()
         assert rel.max() < 2e-3, (mode, axis, diag.twist)
@@ -218,7 +214,9 @@ def test_hot_path_matches_reference(model, grasps):
         ctl = Controller(model, mode)
         nu_d = np.array([0.003, 0.004, -0.002, 0.2, -0.1, 0.3])
         for _ in range(3):
-            cmd, diag = ctl.step(JointState(grasps[mode].q, np.zeros(N_Q)), Target(nu_d, mode), DT)
+            cmd, diag = ctl.step(
+                JointState(grasps[mode].q, np.zeros(N_Q)), Target(nu_d, mode), DT, DT
+            )
         x = solve_reference(ctl.last_problem)
         np.testing.assert_allclose(cmd.velocity_rad_s, x[:N_Q], atol=1e-5)
         np.testing.assert_allclose(diag.twist, x[N_Q:], atol=1e-6)
@@ -242,7 +240,8 @@ def test_bad_input_gives_a_safe_command(model, grasps, bad):
     cmd, diag = ctl.step(
         JointState(theta, np.zeros(len(theta))),
         Target(twist, bad.get("mode", "VVV")),
-        bad.get("dt", DT),
+        elapsed_s=bad.get("dt", DT),
+        horizon_s=DT,
     )
     assert diag.status == "invalid input"
     assert np.all(cmd.velocity_rad_s == 0.0)
@@ -256,7 +255,7 @@ def test_command_presses_proximals_into_the_object(model, grasps):
     """Used fingers' proximal targets lie a preload angle past the kinematic target, inward."""
     ctl = Controller(model, "VVx")
     cmd, _diag = ctl.step(
-        JointState(grasps["VVx"].q, np.zeros(N_Q)), Target(np.zeros(6), "VVx"), DT
+        JointState(grasps["VVx"].q, np.zeros(N_Q)), Target(np.zeros(6), "VVx"), DT, DT
     )
     p = ctl.last_problem
     for k in (0, 1):
@@ -265,7 +264,7 @@ def test_command_presses_proximals_into_the_object(model, grasps):
         assert press == pytest.approx(ctl.settings.preload_rad * p.proximal_closing[k])
         # closing = the proximal direction that moves the roller along the normal, into the ball
         normal = p.contacts[k + 1].normal_G
-        assert p.proximal_closing[k] * (normal @ p.drive_J[4 * k : 4 * k + 3, j]) > 0
+        assert p.proximal_closing[k] * (normal @ p.odometry_rows()[0][4 * k : 4 * k + 3, j]) > 0
 
 
 def _press_and_effort(ctl: Controller, cmd, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -293,21 +292,21 @@ def test_the_finger_the_object_moves_toward_yields(model, grasps):
     ctl = Controller(model, "HHx")
     grip = ctl.effort_limits[[0, 3, 6]]
     rest = JointState(g.q, np.zeros(N_Q))
-    cmd, _ = ctl.step(rest, Target(np.zeros(6), "HHx"), DT)
+    cmd, _ = ctl.step(rest, Target(np.zeros(6), "HHx"), DT, DT)
     press, effort = _press_and_effort(ctl, cmd, g.q)
     assert press[:2] == pytest.approx([ctl.settings.preload_rad] * 2, abs=PRESS_TOL_RAD)
     assert effort == pytest.approx(grip)
 
     for sign, pusher, yielder in ((+1, 0, 1), (-1, 1, 0)):
         twist = np.array([sign * 0.01, 0, 0, 0, 0, 0])
-        cmd, _ = ctl.step(rest, Target(twist, "HHx"), DT)
+        cmd, _ = ctl.step(rest, Target(twist, "HHx"), DT, DT)
         press, effort = _press_and_effort(ctl, cmd, g.q)
         assert press[pusher] == pytest.approx(ctl.settings.preload_rad, abs=PRESS_TOL_RAD)
         assert abs(press[yielder]) < PRESS_TOL_RAD
         assert effort[pusher] == pytest.approx(grip[pusher])
         assert effort[yielder] == pytest.approx(2.0 * grip[yielder])
         # At rest the choice stands: the ball stays where the yielding finger holds it.
-        cmd, _ = ctl.step(rest, Target(np.zeros(6), "HHx"), DT)
+        cmd, _ = ctl.step(rest, Target(np.zeros(6), "HHx"), DT, DT)
         press, _ = _press_and_effort(ctl, cmd, g.q)
         assert abs(press[yielder]) < PRESS_TOL_RAD
         assert press[pusher] == pytest.approx(ctl.settings.preload_rad, abs=PRESS_TOL_RAD)
@@ -322,27 +321,51 @@ def test_fingers_that_are_not_opposite_do_not_yield(model, grasps):
             JointState(g.q, np.zeros(N_Q)),
             Target(np.array([0, sign * 0.01, 0, 0, 0, 0]), "VVV"),
             DT,
+            DT,
         )
         press, effort = _press_and_effort(ctl, cmd, g.q)
         assert press == pytest.approx([ctl.settings.preload_rad] * 3, abs=PRESS_TOL_RAD)
         assert effort == pytest.approx(ctl.effort_limits[[0, 3, 6]])
 
 
-def test_fast_assembly_equals_the_plain_one(model, grasps):
-    """The vectorised build_problem equals the per-contact build_problem_plain, every pair."""
-    from rollerctl.controller import build_problem_plain
+def test_contact_rows_are_the_derivative_of_the_contact_geometry(model, grasps):
+    """Each contact's normal row is −d(gap)/dt, by finite differences of the contact solver."""
+    from rollerctl.odometry import integrate_pose
 
     rng = np.random.default_rng(1)
+    h = 1e-6
+    for mode in MODES:
+        g = grasps[mode]
+        theta = g.q + rng.normal(0, 0.01, 9)
+        pose = pin.SE3(np.eye(3), g.object_position_G + rng.normal(0, 1e-4, 3))
+        p = build_problem(model, ControllerState(theta, pose, mode), Target(np.zeros(6), mode), DT)
+        x = rng.normal(0, 1, 15)
+        gaps = {}
+        for sign in (+1, -1):
+            moved = integrate_pose(pose, sign * x[N_Q:], h)
+            cs = contacts(model, theta + sign * x[:N_Q] * h, Sphere(R), moved, p.context.fingers)
+            gaps[sign] = np.array([cs[i].gap_m for i in p.context.fingers])
+        rate = (gaps[1] - gaps[-1]) / (2 * h)
+        np.testing.assert_allclose(p.context.rows.normal @ x, -rate, atol=1e-6)
+
+
+def test_the_objective_is_the_sum_of_its_terms(model, grasps):
+    """H and g are Σ Jᵀ W J and −Σ Jᵀ W e over the layout's terms, and H is positive definite."""
+    from rollerctl.control.limits import Box
+
     for src in MODES:
         for goal in MODES:
             g = grasps[src]
-            theta = g.q + rng.normal(0, 0.01, 9)
-            pose = pin.SE3(np.eye(3), g.object_position_G + rng.normal(0, 1e-4, 3))
-            st = ControllerState(theta, pose, src)
-            tg = Target(rng.normal(0, 0.01, 6), goal, np.abs(rng.normal(1, 0.1, 6)))
-            a = build_problem(model, st, tg, DT)
-            b = build_problem_plain(model, st, tg, DT)
-            assert a.eq_labels == b.eq_labels
-            for f in ("H", "g", "A", "b", "lb", "ub", "drive_J", "drive_G_T", "support_J"):
-                np.testing.assert_allclose(getattr(a, f), getattr(b, f), atol=1e-12)
-            assert a.pivot_error_rad == pytest.approx(b.pivot_error_rad, abs=1e-12)
+            st = ControllerState(g.q.copy(), pin.SE3(np.eye(3), g.object_position_G), src)
+            tg = Target(_unit("RZ"), goal)
+            p = build_problem(model, st, tg, DT)
+            box = Box(p.lb, p.ub)
+            H = sum(
+                r.jacobian.T @ np.diag(r.weight) @ r.jacobian
+                for r in (t.residual(p.context, tg, box) for t in p.layout.terms)
+            )
+            np.testing.assert_allclose(p.H, H, atol=1e-9)
+            assert np.linalg.eigvalsh(p.H).min() > 0
+            names = {t.name for t in p.layout.terms}
+            assert {"twist_tracking", "regularisation"} <= names
+            assert src != goal or "pivot_drive" not in names  # a settled layout holds pivots hard

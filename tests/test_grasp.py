@@ -22,11 +22,6 @@ ALL_POINT = dict.fromkeys(FINGERS, ContactType.POINT)
 MIXED = {1: ContactType.POINT, 2: ContactType.SOFT, 3: ContactType.SUPPORT}
 
 
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
-
-
 def grasp_at(
     model: HandModel, name: str, types: dict[int, ContactType], orientation: np.ndarray
 ) -> tuple[np.ndarray, pin.SE3, dict[int, Contact], GraspModel]:

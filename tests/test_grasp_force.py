@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rollerctl.configurations import MODES, configuration, nominal_grasp
-from rollerctl.controller import Controller, JointState, Target
+from rollerctl.control import Controller, JointState, Target
 from rollerctl.grasp_force import (
     GRAVITY_G,
     IDLE_PROXIMAL_EFFORT,
@@ -17,20 +17,17 @@ from rollerctl.grasp_force import (
     nominal_grip,
     rule_normal_force,
 )
-from rollerctl.model import PROXIMAL_IDX, HandModel
+from rollerctl.model import PROXIMAL_IDX
 from rollerctl.params import NOMINAL_SPHERE, PROXIMAL
 
 MASS, MU = NOMINAL_SPHERE.mass_kg, NOMINAL_SPHERE.friction
 
 
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
-
-
 def test_rule_for_the_nominal_sphere():
     """0.05 kg, μ 0.8, margin 2: 0.613 N per contact with two contacts, 0.409 N with three."""
-    assert rule_normal_force(MASS, MU, 2) == pytest.approx(0.05 * 9.80665 * 2 / 1.6)
+    for n in (2, 3):  # the friction the rule's forces can mobilise is margin × the weight
+        capacity = n * MU * rule_normal_force(MASS, MU, n)
+        assert capacity == pytest.approx(2.0 * MASS * STANDARD_GRAVITY)
     assert rule_normal_force(MASS, MU, 2) == pytest.approx(0.6129, abs=1e-4)
     assert rule_normal_force(MASS, MU, 3) == pytest.approx(0.4086, abs=1e-4)
     with pytest.raises(ValueError):
@@ -95,13 +92,24 @@ def test_controller_commands_the_grip_table(model):
     table = grip_table(model, mass_kg=5.0)
     ctl = Controller(model, "VVx", grip=table)
     g = nominal_grasp("VVx", NOMINAL_SPHERE.radius, model)
-    cmd, _ = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "VVx"), 0.001)
+    cmd, _ = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "VVx"), 0.001, 0.001)
     np.testing.assert_allclose(cmd.effort, table["VVx"])
     assert cmd.effort[0] > IDLE_PROXIMAL_EFFORT
-    # during a transition: the larger of source and goal
-    cmd, diag = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "PPx"), 0.001)
-    if not diag.active:
-        np.testing.assert_allclose(cmd.effort, np.maximum(table["VVx"], table["PPx"]))
+
+
+def test_a_transition_commands_the_larger_grip_of_source_and_goal(model):
+    """VVx → HHx (pivots turn 90°): while it runs, each effort is max(source, goal)."""
+    table = grip_table(model, mass_kg=5.0)
+    table["HHx"] = table["HHx"].copy()
+    table["HHx"][PROXIMAL_IDX[0]] = table["VVx"][PROXIMAL_IDX[0]] + 0.5  # goal larger here
+    table["HHx"][PROXIMAL_IDX[1]] = table["VVx"][PROXIMAL_IDX[1]] - 0.01  # source larger here
+    ctl = Controller(model, "VVx", grip=table)
+    g = nominal_grasp("VVx", NOMINAL_SPHERE.radius, model)
+    cmd, diag = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "HHx"), 0.001, 0.001)
+    assert not diag.active and diag.goal == "HHx"
+    np.testing.assert_allclose(cmd.effort, np.maximum(table["VVx"], table["HHx"]))
+    assert cmd.effort[PROXIMAL_IDX[0]] == table["HHx"][PROXIMAL_IDX[0]]
+    assert cmd.effort[PROXIMAL_IDX[1]] == table["VVx"][PROXIMAL_IDX[1]]
 
 
 def test_fixed_effort_limits_override_the_table(model):
@@ -110,5 +118,5 @@ def test_fixed_effort_limits_override_the_table(model):
     fixed[PROXIMAL_IDX] = 0.3
     ctl = Controller(model, "VVV", effort_limits=fixed)
     g = nominal_grasp("VVV", NOMINAL_SPHERE.radius, model)
-    cmd, _ = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "VVV"), 0.001)
+    cmd, _ = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "VVV"), 0.001, 0.001)
     np.testing.assert_allclose(cmd.effort, fixed)

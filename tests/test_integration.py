@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rollerctl.demo import Processes, angular_rate, free_port
+from rollerctl.commands.demo import Processes, angular_rate, free_port
 from rollerctl.messages import JointState, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,

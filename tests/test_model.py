@@ -52,11 +52,6 @@ def table_iii(finger: int, theta_a: float, theta_b: float, theta_c: float) -> di
     return {"A": g_a, "B": g_a @ a_b, "C": g_a @ a_b @ b_c}
 
 
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
-
-
 def random_theta(rng: np.random.Generator, model: HandModel) -> np.ndarray:
     theta = rng.uniform(model.lower_rad.clip(-1.0), model.upper_rad.clip(max=1.0))
     theta[ROLLER_IDX] = rng.uniform(-4 * math.pi, 4 * math.pi, size=3)

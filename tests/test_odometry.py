@@ -9,15 +9,9 @@ import pytest
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere, contacts, pose_from_position
 from rollerctl.grasp import ContactType, build_grasp
-from rollerctl.model import HandModel
 from rollerctl.odometry import Odometry, integrate_pose, twist_from_joint_rates
 
 R = 0.03
-
-
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
 
 
 def _grasp_rows(model, mode, types):

@@ -19,11 +19,6 @@ SHAPE = Sphere(R)
 N_POSES = 200
 
 
-@pytest.fixture(scope="module")
-def model() -> HandModel:
-    return HandModel()
-
-
 def hh_theta(theta_a1: float, theta_a2: float, rollers=(0.0, 0.0)) -> np.ndarray:
     """9-vector of HH×: pivots ±90°, finger 3 at rest."""
     theta = np.zeros(9)

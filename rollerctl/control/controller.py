@@ -1,0 +1,322 @@
+"""The pure per-tick controller: ``step(joint_state, target, elapsed_s, horizon_s)``.
+
+Each tick: the estimate integrates the last tick's no-slip rows over the elapsed time and
+is fitted to the measured contacts; the kinematics and the contacts are computed once (the
+:class:`~rollerctl.control.context.TickContext`); the layout of the (active, goal) pair
+gives the terms, constraints and limits that :func:`~rollerctl.control.problem.assemble`
+stacks into one QP; the backend solves it; the transition, the yielding policy and the
+reference turn the solution into a joint command. No I/O: the process around it owns the
+network and the clock (:mod:`services.control_loop`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.configurations import nominal_grasp
+from rollerctl.contact import ObjectShape, Sphere
+from rollerctl.control.command import JointReference, joint_command
+from rollerctl.control.context import N_NU, N_Q, TickContext
+from rollerctl.control.diagnostics import Diagnostics
+from rollerctl.control.grip import GripTable
+from rollerctl.control.interface import Command, JointState, Target
+from rollerctl.control.layout import Layout, make_layout
+from rollerctl.control.problem import QPProblem, assemble
+from rollerctl.control.roles import CONTROL_ROLES, TOUCHING
+from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
+from rollerctl.control.solvers import QPSolver, make_solver
+from rollerctl.control.transition import TransitionProgress
+from rollerctl.control.yielding import Yielding
+from rollerctl.estimation import fit_centre
+from rollerctl.exceptions import ContactError
+from rollerctl.linalg import clamp
+from rollerctl.model import PROXIMAL_IDX, HandModel
+from rollerctl.odometry import Odometry
+from rollerctl.params import NOMINAL_SPHERE
+
+__all__ = ["PHASES", "Controller"]
+
+PHASES = ("estimate", "context", "assembly", "solve", "command")
+
+
+class Controller:
+    """The per-tick controller: estimate, active configuration, layouts and solver workspace."""
+
+    def __init__(
+        self,
+        model: HandModel | None = None,
+        configuration_name: str = "VVV",
+        object_pose_G: pin.SE3 | None = None,
+        shape: ObjectShape | None = None,
+        settings: ControllerSettings = DEFAULT_SETTINGS,
+        grip: dict[str, np.ndarray] | None = None,
+        object_mass_kg: float = NOMINAL_SPHERE.mass_kg,
+        friction: float = NOMINAL_SPHERE.friction,
+        grip_margin: float = 2.0,
+        effort_limits: np.ndarray | None = None,
+        solver: QPSolver | None = None,
+    ) -> None:
+        """Start the estimate at the nominal grasp (unless given) and allocate the solver.
+
+        Args:
+            model: the hand model (loaded from the URDF when omitted).
+            configuration_name: the configuration the hand starts in.
+            object_pose_G: initial object pose (default: the nominal grasp's).
+            shape: the object shape (default: the nominal sphere).
+            settings: weights, gains, tolerances, solver backend.
+            grip: effort limits (9) per configuration; default: the grip-force QP of
+                :mod:`rollerctl.grasp_force` for ``object_mass_kg``, ``friction`` and
+                ``grip_margin`` at each configuration's nominal grasp.
+            object_mass_kg: object mass for the grip table [kg].
+            friction: Coulomb friction coefficient for the grip table.
+            grip_margin: factor on gravity the grip must resist.
+            effort_limits: one fixed effort vector (9) for every configuration (overrides
+                ``grip``).
+            solver: the QP backend (default: the one ``settings.solver_backend`` names).
+        """
+        self.model = model or HandModel()
+        self.settings = settings
+        self.shape = shape or Sphere(NOMINAL_SPHERE.radius)
+        radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
+        self.layout = make_layout(self.model, configuration_name, configuration_name, settings)
+        if object_pose_G is None:
+            grasp = nominal_grasp(self.layout.goal, radius, self.model)
+            object_pose_G = pin.SE3(np.eye(3), grasp.object_position_G.copy())
+        self.odometry = Odometry(object_pose_G)
+        if effort_limits is not None:
+            self.grip = GripTable.uniform(effort_limits)
+        elif grip is not None:
+            self.grip = GripTable(grip)
+        else:
+            from rollerctl.grasp_force import grip_table
+
+            self.grip = GripTable(
+                grip_table(self.model, radius, object_mass_kg, friction, grip_margin)
+            )
+        self.solver = solver or make_solver(settings)
+        self.progress = TransitionProgress(
+            settings.pivot_tolerance_rad, settings.contact_tolerance_m
+        )
+        self.reference = JointReference(settings.reference_band_rad)
+        self.yielding = Yielding(settings)
+        self._layouts: dict[tuple[str, str], Layout] = {}
+        self.last_problem: QPProblem | None = None
+        #: Where the last tick's time went [µs]: estimate, context, assembly, solve, command.
+        self.phase_us: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+
+    @property
+    def active(self) -> str:
+        """The active configuration (the transition's source while one runs)."""
+        return self.layout.source
+
+    @property
+    def goal(self) -> str:
+        """The goal configuration."""
+        return self.layout.goal
+
+    @property
+    def object_pose_G(self) -> pin.SE3:
+        """The current object estimate."""
+        return self.odometry.pose_G
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """Effort limits of the command: the grip of the active and goal configurations."""
+        return self.grip.effort(self.active, self.goal)
+
+    def layout_for(self, source: str, goal: str) -> Layout:
+        """The layout of a pair of configurations (built once per pair)."""
+        layout = self._layouts.get((source, goal))
+        if layout is None:
+            layout = self._layouts[(source, goal)] = make_layout(
+                self.model, source, goal, self.settings
+            )
+        return layout
+
+    def reset(self, object_pose_G: pin.SE3, configuration_name: str | None = None) -> None:
+        """Restart the estimate (and optionally the configuration) from a known pose."""
+        self.odometry.reset(object_pose_G)
+        if configuration_name is not None:
+            self.layout = self.layout_for(configuration_name, configuration_name)
+        self.last_problem = None
+        self.yielding.reset()
+        self.reference.reset()
+
+    def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
+        """Blend an external object pose measurement into the estimate."""
+        self.odometry.correct(measured_pose_G, gain)
+
+    def contact_fingers(self) -> tuple[int, ...]:
+        """Fingers touching the object (driving or supporting) in the current layout."""
+        return tuple(i for i, r in self.layout.roles.items() if r in TOUCHING)
+
+    def step(
+        self, joint_state: JointState, target: Target, elapsed_s: float, horizon_s: float
+    ) -> tuple[Command, Diagnostics]:
+        """One tick: estimate, context, QP, command.
+
+        Args:
+            joint_state: measured joint angles and rates (JOINT_NAMES order).
+            target: desired twist and configuration.
+            elapsed_s: time since the previous measurement [s]: what the estimate and the
+                joint reference integrate.
+            horizon_s: time the command covers [s]: what the joint limits, the gap
+                corrections and the rate references look ahead.
+
+        Returns:
+            The command and the tick's diagnostics. A failed solve or an invalid input gives
+            a safe command (zero rates, positions held within limits) with its status.
+        """
+        theta = np.asarray(joint_state.position_rad, dtype=float)
+        theta_dot = np.asarray(joint_state.velocity_rad_s, dtype=float)
+        twist_d = np.asarray(target.twist, dtype=float)
+        shapes_ok = theta.shape == theta_dot.shape == (N_Q,) and twist_d.shape == (N_NU,)
+        times_ok = 0.0 < elapsed_s < math.inf and 0.0 < horizon_s < math.inf
+        finite = shapes_ok and np.isfinite(np.concatenate((theta, theta_dot, twist_d))).all()
+        if not (finite and times_ok and target.configuration in CONTROL_ROLES):
+            return self._safe(theta, "invalid input", target)
+        clock = time.perf_counter
+        t0 = clock()
+        if target.configuration != self.goal:  # a new transition (or its cancellation)
+            self.layout = self.layout_for(self.active, target.configuration)
+            self.progress.restart()
+        if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
+            self.odometry.integrate(*self._odometry_rows(theta_dot, elapsed_s))
+        self.model.update(theta)
+        rollers = self.model.roller_kinematics()
+        self._fit_contacts(rollers)
+        t1 = clock()
+        try:
+            ctx = TickContext.build(
+                self.model,
+                rollers,
+                theta,
+                self.odometry.pose_G,
+                self.shape,
+                self.layout.fingers,
+                horizon_s,
+            )
+            t2 = clock()
+            problem = assemble(ctx, self.layout, target)
+        except ContactError as exc:
+            return self._safe(theta, f"contact: {exc}", target)
+        self.last_problem = problem
+        t3 = clock()
+        solution = self.solver.solve(problem)
+        t4 = clock()
+        x = solution.x
+        if x is None or not np.isfinite(x).all():
+            return self._safe(theta, solution.status, target, solution.iterations)
+        x = clamp(x, problem.lb, problem.ub)
+        progress, reached = (1.0, True)
+        if self.layout.in_transition:
+            progress, reached = self.progress.update(
+                problem.pivot_error_rad, problem.approach_gap_m
+            )
+            if reached:
+                self.layout = self.layout_for(self.goal, self.goal)
+        q_dot, nu = x[:N_Q], x[N_Q:]
+        command = self._command(theta, q_dot, nu, problem, elapsed_s)
+        t5 = clock()
+        for name, a, b in zip(PHASES, (t0, t1, t2, t3, t4), (t1, t2, t3, t4, t5), strict=True):
+            self.phase_us[name] = 1e6 * (b - a)
+        diag = Diagnostics(
+            twist=nu.copy(),
+            remainder=twist_d - nu,
+            status=solution.status,
+            iterations=solution.iterations,
+            solve_time_us=solution.solve_time_us,
+            configuration=self.active,
+            goal=self.goal,
+            progress=progress,
+            active=self.active == self.goal,
+            object_pose_G=self.odometry.pose_G,
+            x=x,
+            problem=problem,
+        )
+        return command, diag
+
+    def _odometry_rows(self, theta_dot: np.ndarray, elapsed_s: float) -> tuple:
+        j, g_t, j_sec, g_t_sec = self.last_problem.odometry_rows()
+        return j, g_t, theta_dot, elapsed_s, j_sec, g_t_sec
+
+    def _fit_contacts(self, rollers) -> None:
+        """Move the estimated centre toward the one the measured contacts imply.
+
+        The joints measure the object's centre along the contact normals; odometry alone
+        does not see the compliance of a squeezed contact and drifts
+        (:mod:`rollerctl.estimation`).
+        """
+        gain = self.settings.contact_fit_gain
+        fingers = self.contact_fingers()
+        if gain <= 0.0 or not fingers:
+            return
+        p = self.model.params
+        try:
+            centre, _ = fit_centre(
+                self.shape,
+                self.odometry.pose_G,
+                rollers.rows(fingers),
+                fingers,
+                p.roller_radius,
+                p.roller_length,
+            )
+        except ContactError:
+            return
+        self.odometry.correct_position(centre, gain)
+
+    def _command(
+        self,
+        theta: np.ndarray,
+        q_dot: np.ndarray,
+        nu: np.ndarray,
+        problem: QPProblem,
+        elapsed_s: float,
+    ) -> Command:
+        s = self.settings
+        reference = self.reference.advance(theta, q_dot, elapsed_s)
+        pressing = problem.layout.pressing if s.preload_rad > 0.0 else ()
+        before = self.yielding.fraction
+        after = self.yielding.update(
+            problem.context.contacts, pressing, nu, self.odometry.pose_G.translation
+        )
+        self.reference.reanchor(np.maximum(after - before, 0.0), theta, q_dot, elapsed_s)
+        preload = np.zeros(3)
+        preload[[i - 1 for i in pressing]] = s.preload_rad
+        effort = self.effort_limits
+        effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * after
+        return joint_command(
+            reference,
+            q_dot,
+            preload * (1.0 - after),
+            problem.proximal_closing,
+            effort,
+            self.model.lower_rad,
+            self.model.upper_rad,
+        )
+
+    def _safe(
+        self, theta: np.ndarray, status: str, target: Target, iterations: int = 0
+    ) -> tuple[Command, Diagnostics]:
+        """Zero rates, positions held (clipped to the limits), the grasp effort kept."""
+        ok = theta.shape == (N_Q,) and np.isfinite(theta).all()
+        hold = self.model.clip_to_limits(theta if ok else np.zeros(N_Q))
+        hold = np.where(np.isfinite(hold), hold, 0.0)
+        twist = np.asarray(target.twist, dtype=float) if np.shape(target.twist) == (6,) else None
+        diag = Diagnostics(
+            twist=np.zeros(N_NU),
+            remainder=np.nan_to_num(twist) if twist is not None else np.zeros(N_NU),
+            status=status,
+            iterations=iterations,
+            solve_time_us=0.0,
+            configuration=self.active,
+            goal=self.goal,
+            progress=1.0 if self.active == self.goal else 0.0,
+            active=self.active == self.goal,
+            object_pose_G=self.odometry.pose_G,
+        )
+        return Command(hold, np.zeros(N_Q), self.effort_limits), diag

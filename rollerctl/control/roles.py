@@ -1,0 +1,83 @@
+"""What each finger does for the controller, per configuration and during a transition (data).
+
+The contact model of a configuration is a table, :data:`CONTROL_ROLES`, not branches in the
+QP: the terms and constraints of :mod:`rollerctl.control.layout` read it. The model
+analysis (``rollerctl analyze dof``) classifies Table II with the same roles.
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+from rollerctl.configurations import MODES, Configuration
+from rollerctl.params import FINGERS
+
+__all__ = [
+    "CONTROL_ROLES",
+    "PRESSING",
+    "TOUCHING",
+    "Role",
+    "pivot_targets",
+    "transition_roles",
+]
+
+
+class Role(Enum):
+    """What a finger does for the controller in a tick."""
+
+    DRIVE = "drive"  # soft finger: linear no-slip rows hard, spin about the normal penalised
+    DRIVE_POINT = "drive_point"  # point contact with friction: linear rows hard, spin free
+    SUPPORT = "support"  # normal row hard (contact kept), tangential slip and spin penalised
+    APPROACH = "approach"  # joining in a transition: gap closed by a soft term
+    OPEN = "open"  # unused or leaving: proximal opened, roller stopped, pivot held
+
+
+_D, _P, _S, _O = Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT, Role.OPEN
+#: Contact roles for control, per configuration (docs/controller.md). Fingers 1 and 2
+#: drive; finger 3, when used with them, is a support whose slip is penalised: it keeps
+#: contact and rolls along, and lets VVV produce T_Y (its proximal arc lifts its contact by
+#: (b + r)/a per unit retreat, which a hard soft finger cannot absorb). VVH's fingers are
+#: point contacts: Fig. 5's T_Z rolls the ball about X on them, a spin about their (nearly
+#: X) normals that a soft finger forbids.
+CONTROL_ROLES: dict[str, dict[int, Role]] = {
+    "HHx": {1: _D, 2: _D, 3: _O},
+    "VVx": {1: _D, 2: _D, 3: _O},
+    "PPx": {1: _D, 2: _D, 3: _O},
+    "VVH": {1: _P, 2: _P, 3: _P},
+    "VVV": {1: _D, 2: _D, 3: _S},
+    "HHH": {1: _D, 2: _D, 3: _S},
+}
+if set(CONTROL_ROLES) != set(MODES):  # pragma: no cover - a data error
+    raise RuntimeError("CONTROL_ROLES must cover every configuration of Table II")
+
+#: Roles whose proximal presses into the object (a preload on its target).
+PRESSING = frozenset({Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT})
+#: Roles that keep a finger on the object (the contact fit uses them).
+TOUCHING = PRESSING
+
+
+def transition_roles(source: str, goal: str) -> dict[int, Role]:
+    """Roles while going from ``source`` to ``goal`` (equal names: the settled roles).
+
+    A finger used by both keeps the goal's role, one used only by the goal approaches, and
+    one the goal does not use opens.
+    """
+    src, dst = CONTROL_ROLES[source], CONTROL_ROLES[goal]
+    if source == goal:
+        return dict(dst)
+    out: dict[int, Role] = {}
+    for i in FINGERS:
+        used_src, used_dst = src[i] is not Role.OPEN, dst[i] is not Role.OPEN
+        if used_src and used_dst:
+            out[i] = dst[i]
+        elif used_dst:
+            out[i] = Role.APPROACH
+        else:
+            out[i] = Role.OPEN
+    return out
+
+
+def pivot_targets(config: Configuration) -> dict[int, float | None]:
+    """Pivot angle [rad] each finger is held at; ``None`` for P fingers (their pivot moves)."""
+    nominal = config.pivot_targets_rad()
+    return {i: None if config.roles[i] == "P" else nominal[i] for i in FINGERS}

@@ -1,0 +1,69 @@
+"""Weights, gains and tolerances of the controller (one frozen dataclass, units in comments)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rollerctl.params import NOMINAL_SPHERE
+
+__all__ = ["DEFAULT_SETTINGS", "ControllerSettings"]
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Weights, gains and tolerances of the controller (units in the comments)."""
+
+    length_scale_m: float = NOMINAL_SPHERE.radius  # linear twist error weighted by 1/R
+    regularisation: float = 1e-6  # ε [cost] / [rad/s]²
+    slip_weight: float = 0.01  # support slip, relative to the twist weight at the length scale
+    spin_weight: float = 0.01  # support spin [cost] / [rad/s]²
+    #: Driving contacts' spin about the normal, penalised rather than hard: a hard spin row
+    #: makes R_Z in VVV infeasible as soon as a roller tilts by a fraction of a degree (its
+    #: normal gains a vertical component), and torsional friction is finite anyway.
+    drive_spin_weight: float = 100.0  # [cost] / [rad/s]²
+    #: Joints of a used finger that its configuration does not move (a P finger's proximal
+    #: and roller): penalised, not locked, so that they absorb the small geometric
+    #: mismatches of a real grasp (a hard lock makes PPx ill-posed off the exact pose).
+    still_weight: float = 100.0  # [cost] / [rad/s]²
+    approach_weight: float = 1.0  # joining finger's gap closing (relative, at the length scale)
+    pivot_drive_weight: float = 1e3  # transition pivot tracking [cost] / [rad/s]²
+    gap_gain: float = 0.1  # [-] fraction of the gap corrected per tick
+    gap_rate_max_m_s: float = 0.005  # bound on the gap correction
+    #: A squeezed contact is compressed (neoprene, ~0.4 mm at the grip force): negative gaps
+    #: down to this are the grasp, not an error to correct (only beyond it, or a gap > 0).
+    compression_m: float = 1e-3
+    approach_gain_1_s: float = 10.0  # joining finger's closing rate per metre of gap [1/s]
+    approach_rate_m_s: float = 0.03  # ... bounded to this speed
+    transition_rate_rad_s: float = 1.0  # pivot rate during a transition
+    pivot_tolerance_rad: float = math.radians(0.5)  # transition done below this
+    contact_tolerance_m: float = 2e-4  # a joining finger is in contact below this gap
+    open_proximal_rad: float = math.radians(-25.0)  # unused fingers open to here
+    open_rate_rad_s: float = 1.0
+    preload_rad: float = math.radians(1.0)  # proximal target pressed into the object
+    #: A pressing finger the object moves toward (along its contact normal, the commanded
+    #: twist) while it moves away from an opposite one yields: its preload goes, fully at
+    #: this speed (the smaller of the two), and its effort limit rises by
+    #: ``yield_effort_gain`` so that it tracks its (retreating) target while the opposite
+    #: finger's saturated effort squeezes. Two current-limited fingers both pressed past
+    #: saturation hold the object still whatever their targets do, and off-centre, where
+    #: their levers differ, let it drift until one reaches its target: one side must hold
+    #: the position, the other the force.
+    yield_speed_m_s: float = 0.002
+    yield_deadband_m_s: float = 0.0005  # ... beyond this approach speed
+    yield_effort_gain: float = 1.0
+    opposed_cos: float = -0.5  # two contacts are opposite when their normals' cosine is below
+    #: Position targets integrate the commanded rates (the reference), kept within this band
+    #: of the measured angle so that a blocked joint cannot wind its reference up.
+    reference_band_rad: float = math.radians(2.5)
+    #: Gain [-] of the per-tick correction of the object centre from the contact gaps of the
+    #: measured joints (rollerctl.estimation); 0 disables it.
+    contact_fit_gain: float = 1.0
+    #: The QP solver of the hot path: "daqp" (dual active set, DAQP's workspace) or
+    #: "proxsuite" (dense ProxQP, warm-started); see :mod:`rollerctl.control.solvers`.
+    solver_backend: str = "daqp"
+    eps_abs: float = 1e-7  # solver tolerance (ProxQP: absolute; DAQP: primal feasibility)
+    max_iter: int = 200
+
+
+DEFAULT_SETTINGS = ControllerSettings()

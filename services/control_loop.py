@@ -1,0 +1,260 @@
+"""The control loop around the pure controller: what the service does each tick, clock injected.
+
+One :class:`ControlLoop` per process drives :class:`rollerctl.control.Controller`: the
+controller service over Zenoh, the lockstep simulation, the benchmark and the tests all go
+through it. Per tick (:meth:`ControlLoop.tick`), given the latest samples and their receive
+times on the loop's clock:
+
+- **state**: no fresh ``state/joints`` (older than ``state_timeout_s``) → no command (the
+  bridge's or sim's watchdog holds), logged once when it goes stale and once when it comes
+  back; a state that lacks a joint is rejected (``incomplete``), one that moved a joint
+  farther than its velocity limit allows since the last one is rejected (``suspect_jump``);
+- **twist**: none fresh (older than ``twist_timeout_s``) → zero twist, grasp held;
+- **time**: the estimate and the joint references integrate the time since the previous
+  step, up to ``max_catch_up_s`` (a tick that comes late after a stall catches the motion
+  up); the command's limits look one nominal period ahead;
+- **mode**: :meth:`ControlLoop.set_mode` sets the goal; the coupling weights of Table II
+  follow the active configuration;
+- **failure**: a tick that raises or does not solve answers with :meth:`hold_command`, built
+  from the controller's own last good command (rollers stopped, positions and grip kept),
+  never from the message that made the tick fail.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.configurations import MODES, coupling_weights
+from rollerctl.contact import pose_from_position
+from rollerctl.control import Controller, Diagnostics, Target
+from rollerctl.control import JointState as MeasuredJoints
+from rollerctl.messages import JointCommand, JointState, ObjectState
+from rollerctl.params import JOINT_NAMES
+from rollerctl.ratelimit import RateLimitedLog
+
+__all__ = ["MAX_CATCH_UP_S", "ControlLoop", "LoopStats", "TickOutput"]
+
+#: Longest time [s] a tick integrates (estimate, joint references). Bounded so that the jump
+#: of a proximal reference (≤ 7°/s × 30 ms = 0.2°) stays well inside the 1° preload.
+MAX_CATCH_UP_S = 0.03
+#: A joint may move this much farther than its velocity limit over the time between two
+#: states (and this many seconds of slack) before the state is suspect.
+JUMP_FACTOR = 1.5
+JUMP_SLACK_S = 0.05
+
+log = logging.getLogger("rollerctl.controller")
+
+
+@dataclass
+class LoopStats:
+    """Counters and the last tick's figures (read by the status publisher)."""
+
+    ticks: int = 0
+    tick_errors: int = 0
+    stale_twist_ticks: int = 0
+    waiting_state_ticks: int = 0
+    rejected_incomplete: int = 0
+    rejected_suspect_jump: int = 0
+    mode_changes: int = 0
+    holds: int = 0
+    last_tick_us: float = 0.0
+    max_tick_us: float = 0.0
+    qp_status: str = "init"
+    qp_iterations: int = 0
+    configuration: str = ""
+    transition_progress: float = 1.0
+    remainder_norm: float = 0.0
+    detail: str = "starting"
+    tick_us: list[float] = field(default_factory=list)  # recent tick times (bounded)
+
+    def record_tick_us(self, us: float, keep: int = 4096) -> None:
+        """Keep a tick's duration [µs] (the last ``keep``)."""
+        self.last_tick_us = us
+        self.max_tick_us = max(self.max_tick_us, us)
+        self.tick_us.append(us)
+        if len(self.tick_us) > keep:
+            del self.tick_us[: len(self.tick_us) - keep]
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    """What a tick sends: a joint command (or None: send nothing) and its diagnostics."""
+
+    command: JointCommand | None
+    diagnostics: Diagnostics | None
+    measured: bool = False  # an external pose measurement was blended in this tick
+
+    def object_state(self, stamp: float) -> ObjectState | None:
+        """``state/object`` from the tick's estimate (None without one)."""
+        if self.diagnostics is None:
+            return None
+        pose: pin.SE3 = self.diagnostics.object_pose_G
+        quat = pin.Quaternion(pose.rotation)
+        return ObjectState(
+            position=pose.translation.tolist(),
+            orientation=[quat.x, quat.y, quat.z, quat.w],
+            linear=self.diagnostics.twist[:3].tolist(),
+            angular=self.diagnostics.twist[3:].tolist(),
+            source="feedback" if self.measured else "odometry",
+            stamp=stamp,
+        )
+
+
+class ControlLoop:
+    """Mode, timeouts, catch-up, message conversion and safe holds around a controller."""
+
+    def __init__(
+        self,
+        controller: Controller,
+        period_s: float,
+        twist_timeout_s: float = 0.2,
+        state_timeout_s: float = 0.1,
+        max_catch_up_s: float = MAX_CATCH_UP_S,
+        clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        """A loop at ``period_s`` [s] on ``clock`` (monotonic [s]); stamps from ``wall_clock``."""
+        self.controller = controller
+        self.period_s = period_s
+        self.twist_timeout_s = twist_timeout_s
+        self.state_timeout_s = state_timeout_s
+        self.max_catch_up_s = max_catch_up_s
+        self.clock, self.wall_clock = clock, wall_clock
+        self.goal = controller.goal
+        self.stats = LoopStats(configuration=controller.active)
+        self.errors_log = RateLimitedLog(log, 2.0)
+        self._last_step_s: float | None = None
+        self._last_good: JointCommand | None = None
+        self._last_state: tuple[np.ndarray, float] | None = None  # (positions, receive time)
+        self._state_stale = False
+        self._velocity_limit = controller.model.velocity_limit_rad_s
+
+    def set_mode(self, mode: str) -> bool:
+        """Make ``mode`` the goal configuration; False (logged) for an unknown name."""
+        if mode not in MODES:
+            self.errors_log.warning("mode", "mode %r refused", mode)
+            return False
+        if mode != self.goal:
+            self.goal = mode
+            self.stats.mode_changes += 1
+            log.info("configuration goal -> %s", mode)
+        return True
+
+    def hold_command(self) -> JointCommand | None:
+        """Rollers stopped, every joint at the last good command's target and grip (or None)."""
+        good = self._last_good
+        if good is None:
+            return None
+        return JointCommand(
+            name=list(good.name),
+            position=list(good.position),
+            velocity=[0.0] * len(good.name),
+            effort=list(good.effort),
+            stamp=self.wall_clock(),
+        )
+
+    def tick(
+        self,
+        state: JointState | None,
+        state_received_s: float,
+        twist_G: np.ndarray | None,
+        twist_received_s: float,
+        measured: ObjectState | None = None,
+    ) -> TickOutput:
+        """One tick on the latest samples and their receive times (on the loop's clock)."""
+        t0 = time.perf_counter()
+        now = self.clock()
+        s = self.stats
+        if state is None or now - state_received_s > self.state_timeout_s:
+            s.waiting_state_ticks += 1
+            s.detail = "waiting for state/joints"
+            if not self._state_stale and state is not None:
+                log.warning(
+                    "state/joints stale (%.0f ms old): no commands", 1e3 * (now - state_received_s)
+                )
+            self._state_stale = True
+            self._last_step_s = None
+            self._last_state = None
+            return TickOutput(None, None)
+        if self._state_stale:
+            log.info("state/joints fresh again")
+            self._state_stale = False
+        joints = self._accept(state, state_received_s)
+        if joints is None:
+            return self._hold("rejected state/joints")
+        if twist_G is None or now - twist_received_s > self.twist_timeout_s:
+            s.stale_twist_ticks += 1
+            twist_G = np.zeros(6)
+        elapsed = (
+            self.period_s
+            if self._last_step_s is None
+            else min(max(now - self._last_step_s, 1e-4), self.max_catch_up_s)
+        )
+        self._last_step_s = now
+        ctl = self.controller
+        try:
+            if measured is not None:
+                ctl.correct(
+                    pose_from_position(np.array(measured.position), np.array(measured.orientation))
+                )
+            target = Target(twist_G, self.goal, coupling_weights(ctl.active, twist_G))
+            command, diag = ctl.step(joints, target, elapsed_s=elapsed, horizon_s=self.period_s)
+        except Exception as error:  # a tick never takes the process down
+            s.tick_errors += 1
+            self.errors_log.error("tick", "tick failed, holding: %r", error)
+            return self._hold(f"tick error: {error}")
+        if diag.status != "solved" and s.qp_status == "solved":
+            log.warning("QP %s at theta=%s", diag.status, joints.position_rad.tolist())
+        s.qp_status, s.qp_iterations = diag.status, diag.iterations
+        s.configuration, s.transition_progress = diag.configuration, diag.progress
+        s.remainder_norm = float(np.linalg.norm(diag.remainder))
+        if diag.status != "solved":
+            out = self._hold(f"qp {diag.status}")
+            return TickOutput(out.command, diag, measured is not None)
+        stamp = self.wall_clock()
+        cmd = JointCommand(
+            name=list(command.names),
+            position=command.position_rad.tolist(),
+            velocity=command.velocity_rad_s.tolist(),
+            effort=command.effort.tolist(),
+            stamp=stamp,
+        )
+        self._last_good = cmd
+        s.ticks += 1
+        s.detail = "running"
+        s.record_tick_us((time.perf_counter() - t0) * 1e6)
+        return TickOutput(cmd, diag, measured is not None)
+
+    def _accept(self, state: JointState, received_s: float) -> MeasuredJoints | None:
+        """The measured joints of a complete, plausible state (None: rejected and counted)."""
+        by_name = state.as_dict()
+        missing = [n for n in JOINT_NAMES if n not in by_name]
+        if missing:
+            self.stats.rejected_incomplete += 1
+            self.errors_log.warning("incomplete", "state/joints lacks %s: rejected", missing)
+            return None
+        theta = np.array([by_name[n][0] for n in JOINT_NAMES])
+        theta_dot = np.array([by_name[n][1] for n in JOINT_NAMES])
+        last = self._last_state
+        if last is not None and received_s > last[1]:
+            reach = self._velocity_limit * (JUMP_FACTOR * (received_s - last[1]) + JUMP_SLACK_S)
+            if np.any(np.abs(theta - last[0]) > reach):
+                self.stats.rejected_suspect_jump += 1
+                self.errors_log.warning(
+                    "jump", "state/joints moved beyond the velocity limits: rejected"
+                )
+                return None
+        if last is None or received_s > last[1]:
+            self._last_state = (theta, received_s)
+        return MeasuredJoints(theta, theta_dot)
+
+    def _hold(self, reason: str) -> TickOutput:
+        self.stats.holds += 1
+        self.stats.detail = reason
+        return TickOutput(self.hold_command(), None)
