@@ -76,6 +76,7 @@ _TOL = 1e-7
 #: point contact does not, a support constrains its normal velocity only.
 ROLE_CONTACT: dict[Role, ContactType] = {
     Role.DRIVE: ContactType.SOFT,
+    Role.DRIVE_TORSION: ContactType.SOFT,
     Role.DRIVE_POINT: ContactType.POINT,
     Role.SUPPORT: ContactType.SUPPORT,
 }

@@ -47,7 +47,7 @@ class KinematicPlant:
         """Advance by ``dt`` under joint rates ``theta_dot``; returns the object twist."""
         cs = self.contacts(tuple(types))
         gm = build_grasp(self.model, cs, types, self.object_pose_G.translation)
-        nu = twist_from_joint_rates(gm.J_h, gm.G_T, theta_dot) if types else np.zeros(6)
+        nu = twist_from_joint_rates([(gm.J_h, gm.G_T)], theta_dot)
         self.theta_rad = self.theta_rad + np.asarray(theta_dot) * dt
         self.object_pose_G = integrate_pose(self.object_pose_G, nu, dt)
         return nu

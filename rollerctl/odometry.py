@@ -1,9 +1,9 @@
 """Object estimate from the joints (odometry), optionally corrected by a pose measurement.
 
 Without vision the hand knows the object only through its joints: the object twist that
-best explains the measured joint rates through the no-slip model of the driving contacts,
+best explains the measured joint rates through the no-slip model of the contacts,
 
-    ν = argmin_ν ‖Gᵀ ν − J_h θ̇_measured‖,
+    ν = argmin_ν ‖Gᵀ ν − J_h θ̇_measured‖   (tier by tier: :func:`twist_from_joint_rates`),
 
 is integrated over the period (centre: p += v dt; orientation: R ← exp3(ω dt) R, ω in G).
 An external measurement (motion capture, vision, the sim's ground truth in tests) is blended
@@ -12,45 +12,51 @@ in by a complementary filter: position and rotation moved a fraction ``gain`` to
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dpotrf, dpotrs
 
-__all__ = ["Odometry", "integrate_pose", "twist_from_joint_rates"]
+__all__ = ["Odometry", "Rows", "integrate_pose", "twist_from_joint_rates"]
+
+
+#: Rows ``J θ̇ = Gᵀ ν`` of one tier of evidence: (J (m × 9), Gᵀ (m × 6)).
+Rows = tuple[np.ndarray, np.ndarray]
 
 
 def twist_from_joint_rates(
-    J_h: np.ndarray,
-    G_T: np.ndarray,
-    theta_dot: np.ndarray,
-    J_sec: np.ndarray | None = None,
-    G_T_sec: np.ndarray | None = None,
-    rank_tol: float = 1e-9,
+    tiers: Sequence[Rows], theta_dot: np.ndarray, rank_tol: float = 1e-9
 ) -> np.ndarray:
-    """Least-squares object twist (6) of the no-slip rows ``J_h θ̇ = Gᵀ ν``.
+    """Least-squares object twist (6) of no-slip rows ``J θ̇ = Gᵀ ν``, tier by tier.
 
-    The primary rows (the driving contacts) fix every twist direction they observe; the
-    directions they do not (two point contacts cannot see a rotation about the line
-    through them — VVH's Fig. 5 rolling) are taken from the secondary rows (a support
-    contact), least squares within that null space; without secondary rows they are 0.
+    The first tier (the driving contacts) fixes every twist direction it observes; each
+    further tier (a support's rows, then the spin of contacts that may slip) only the
+    directions the tiers before it leave unobserved, least squares within that null space.
+    Two point contacts, for example, cannot see a rotation about the line through them
+    (VVH's Fig. 5 rolling): a support contact does. Directions no tier observes are 0.
     """
-    gram = G_T.T @ G_T
-    rhs = G_T.T @ (J_h @ theta_dot)
-    # The common, full-rank case: a Cholesky factor whose smallest pivot passes the rank
-    # test solves the normal equations; otherwise the eigen-decomposition below.
-    # (LAPACK's flags positional: f2py parses keywords at a cost above this 6×6 solve.)
-    chol, info = dpotrf(gram, 1)  # lower
-    if info == 0 and np.diag(chol).min() ** 2 > rank_tol * np.trace(gram):
-        return dpotrs(chol, rhs, 1)[0]
-    eigval, eigvec = np.linalg.eigh(gram)
-    keep = eigval > rank_tol * max(float(eigval[-1]), 1e-300)
-    coords = (eigvec[:, keep].T @ rhs) / eigval[keep]
-    nu = eigvec[:, keep] @ coords
-    if J_sec is not None and G_T_sec is not None and not np.all(keep) and len(J_sec):
-        null = eigvec[:, ~keep]
-        a = G_T_sec @ null
-        z = np.linalg.lstsq(a, J_sec @ theta_dot - G_T_sec @ nu, rcond=None)[0]
-        nu = nu + null @ z
+    nu = np.zeros(6)
+    null = np.eye(6)  # basis of the directions not yet observed
+    for J, G_T in tiers:
+        if not len(J):
+            continue
+        a = G_T @ null
+        gram = a.T @ a
+        rhs = a.T @ (J @ theta_dot - G_T @ nu)
+        if null.shape[1] == 6:
+            # The common, full-rank case: a Cholesky factor whose smallest pivot passes the
+            # rank test solves the normal equations (LAPACK's flags positional: f2py parses
+            # keywords at a cost above this 6×6 solve).
+            chol, info = dpotrf(gram, 1)  # lower
+            if info == 0 and np.diag(chol).min() ** 2 > rank_tol * np.trace(gram):
+                return dpotrs(chol, rhs, 1)[0]
+        eigval, eigvec = np.linalg.eigh(gram)
+        keep = eigval > rank_tol * max(float(eigval[-1]), 1e-300)
+        nu = nu + null @ (eigvec[:, keep] @ ((eigvec[:, keep].T @ rhs) / eigval[keep]))
+        null = null @ eigvec[:, ~keep]
+        if not null.shape[1]:
+            break
     return nu
 
 
@@ -66,17 +72,9 @@ class Odometry:
         self.pose_G = pin.SE3(pose_G)
         self.twist = np.zeros(6)
 
-    def integrate(
-        self,
-        J_h: np.ndarray,
-        G_T: np.ndarray,
-        theta_dot: np.ndarray,
-        dt: float,
-        J_sec: np.ndarray | None = None,
-        G_T_sec: np.ndarray | None = None,
-    ) -> np.ndarray:
+    def integrate(self, tiers: Sequence[Rows], theta_dot: np.ndarray, dt: float) -> np.ndarray:
         """Advance the estimate by the twist the joint rates imply over ``dt``; returns ν."""
-        nu = twist_from_joint_rates(J_h, G_T, theta_dot, J_sec, G_T_sec)
+        nu = twist_from_joint_rates(tiers, theta_dot)
         self.twist = nu
         self.pose_G = integrate_pose(self.pose_G, nu, dt)
         return nu

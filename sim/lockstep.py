@@ -38,6 +38,7 @@ class Trace:
     position_G: list[np.ndarray] = field(default_factory=list)
     rotation_G: list[np.ndarray] = field(default_factory=list)
     estimate_G: list[np.ndarray] = field(default_factory=list)
+    estimate_rotation_G: list[np.ndarray] = field(default_factory=list)
     twist_qp: list[np.ndarray] = field(default_factory=list)
     status: list[str] = field(default_factory=list)
 
@@ -128,6 +129,7 @@ class Lockstep:
             trace.rotation_G.append(pin.Quaternion(w, x, y, z).normalized().matrix())
             pose = self.controller.object_pose_G
             trace.estimate_G.append(pose.translation.copy())
+            trace.estimate_rotation_G.append(pose.rotation.copy())
             trace.twist_qp.append(diag.twist.copy() if diag is not None else np.zeros(6))
             trace.status.append(diag.status if diag is not None else "no command")
         return trace

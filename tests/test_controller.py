@@ -51,15 +51,16 @@ def test_problem_rows_follow_the_role_table(model, grasps):
     """VVV: no-slip rows for fingers 1, 2 (spin penalised), a normal row for 3, pivots held."""
     p = build_problem(model, _state(grasps["VVV"], "VVV"), Target(_unit("RZ"), "VVV"), DT)
     assert p.H.shape == (15, 15) and p.A.shape == (len(p.eq_labels), 15)
-    assert p.roles == {1: Role.DRIVE, 2: Role.DRIVE, 3: Role.SUPPORT}
+    assert p.roles == {1: Role.DRIVE_TORSION, 2: Role.DRIVE_TORSION, 3: Role.SUPPORT}
     for i in (1, 2):
         assert {f"noslip/{i}/{r}" for r in ("x", "y", "z")} <= set(p.eq_labels)
         assert f"noslip/{i}/spin" not in p.eq_labels
-    # The drive spin rows are in the cost: a spin mismatch of fingers 1/2 costs weight·spin².
-    drive_J, drive_G_T, _, _ = p.odometry_rows()
-    assert drive_J.shape[0] == 8  # odometry keeps [x, y, z, spin] per driving finger
-    spin_rows = np.hstack((drive_J[[3, 7]], -drive_G_T[[3, 7]]))
-    h_spin = DEFAULT_SETTINGS.drive_spin_weight * spin_rows.T @ spin_rows
+    # The estimate: the drive's linear rows, then the support's, then the drive's spin.
+    (drive_J, _), (support_J, _), (spin_J, spin_G_T) = p.odometry_rows()
+    assert drive_J.shape[0] == 6 and support_J.shape[0] == 3 and spin_J.shape[0] == 2
+    # The spin rows are in the cost: a spin mismatch of fingers 1/2 costs weight·spin².
+    spin_rows = np.hstack((spin_J, -spin_G_T))
+    h_spin = DEFAULT_SETTINGS.torsion_weight * spin_rows.T @ spin_rows
     assert np.all(np.linalg.eigvalsh(p.H - h_spin) > -1e-9)
     assert "noslip/3/n" in p.eq_labels and "noslip/3/x" not in p.eq_labels
     assert {"fix/pivot_1", "fix/pivot_2", "fix/pivot_3"} <= set(p.eq_labels)
@@ -264,7 +265,8 @@ def test_command_presses_proximals_into_the_object(model, grasps):
         assert press == pytest.approx(ctl.settings.preload_rad * p.proximal_closing[k])
         # closing = the proximal direction that moves the roller along the normal, into the ball
         normal = p.contacts[k + 1].normal_G
-        assert p.proximal_closing[k] * (normal @ p.odometry_rows()[0][4 * k : 4 * k + 3, j]) > 0
+        drive_J = p.odometry_rows()[0][0]
+        assert p.proximal_closing[k] * (normal @ drive_J[3 * k : 3 * k + 3, j]) > 0
 
 
 def _press_and_effort(ctl: Controller, cmd, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -26,7 +26,7 @@ def test_twist_recovered_from_consistent_joint_rates(model):
     nu = np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.4])  # T_Y + R_Z: reachable in VVx
     theta_dot = np.linalg.lstsq(gm.J_h, gm.G_T @ nu, rcond=None)[0]
     assert np.allclose(gm.J_h @ theta_dot, gm.G_T @ nu, atol=1e-10)
-    np.testing.assert_allclose(twist_from_joint_rates(gm.J_h, gm.G_T, theta_dot), nu, atol=1e-9)
+    np.testing.assert_allclose(twist_from_joint_rates([(gm.J_h, gm.G_T)], theta_dot), nu, atol=1e-9)
 
 
 def test_unobservable_direction_taken_from_secondary_rows(model):
@@ -38,10 +38,25 @@ def test_unobservable_direction_taken_from_secondary_rows(model):
     null = np.linalg.svd(gm.G_T[prim])[2][-1]
     nu = 0.01 * null / np.abs(null).max()
     theta_dot = np.linalg.lstsq(gm.J_h, gm.G_T @ nu, rcond=None)[0]
-    alone = twist_from_joint_rates(gm.J_h[prim], gm.G_T[prim], theta_dot)
+    alone = twist_from_joint_rates([(gm.J_h[prim], gm.G_T[prim])], theta_dot)
     assert np.linalg.norm(alone) < 1e-9 * np.linalg.norm(nu) + 1e-12
-    both = twist_from_joint_rates(gm.J_h[prim], gm.G_T[prim], theta_dot, gm.J_h[sec], gm.G_T[sec])
-    np.testing.assert_allclose(both, nu, atol=1e-9)
+    tiers = [(gm.J_h[prim], gm.G_T[prim]), (gm.J_h[sec], gm.G_T[sec])]
+    np.testing.assert_allclose(twist_from_joint_rates(tiers, theta_dot), nu, atol=1e-9)
+
+
+def test_a_later_tier_never_overrides_what_an_earlier_one_observes(model):
+    """Contradicting rows in a later tier change only the directions the first leaves open."""
+    types = {1: ContactType.POINT, 2: ContactType.POINT, 3: ContactType.POINT}
+    gm = _grasp_rows(model, "VVH", types)
+    prim, sec = slice(0, 6), slice(6, 9)
+    rng = np.random.default_rng(3)
+    theta_dot = rng.normal(0, 1, 9)
+    first = twist_from_joint_rates([(gm.J_h[prim], gm.G_T[prim])], theta_dot)
+    lie = (gm.J_h[sec] + rng.normal(0, 1, gm.J_h[sec].shape), gm.G_T[sec])
+    both = twist_from_joint_rates([(gm.J_h[prim], gm.G_T[prim]), lie], theta_dot)
+    seen = np.linalg.svd(gm.G_T[prim])[2][:5]  # the five directions contacts 1, 2 observe
+    np.testing.assert_allclose(seen @ both, seen @ first, atol=1e-12)
+    assert np.linalg.norm(both - first) > 1e-6  # the open direction did change
 
 
 def test_pose_integration_uses_world_angular_velocity():

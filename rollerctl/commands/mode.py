@@ -17,8 +17,9 @@ import argparse
 import sys
 import time
 
+from rollerctl.configurations import MODES
 from rollerctl.exceptions import ValidationError
-from rollerctl.messages import MODES, ModeCommand
+from rollerctl.messages import ModeCommand
 from rollerctl.transport import (
     Keys,
     MessagePublisher,

@@ -185,7 +185,7 @@ class Controller:
             self.layout = self.layout_for(self.active, target.configuration)
             self.progress.restart()
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
-            self.odometry.integrate(*self._odometry_rows(theta_dot, elapsed_s))
+            self.odometry.integrate(self.last_problem.odometry_rows(), theta_dot, elapsed_s)
         self.model.update(theta)
         rollers = self.model.roller_kinematics()
         self._fit_contacts(rollers)
@@ -239,10 +239,6 @@ class Controller:
             problem=problem,
         )
         return command, diag
-
-    def _odometry_rows(self, theta_dot: np.ndarray, elapsed_s: float) -> tuple:
-        j, g_t, j_sec, g_t_sec = self.last_problem.odometry_rows()
-        return j, g_t, theta_dot, elapsed_s, j_sec, g_t_sec
 
     def _fit_contacts(self, rollers) -> None:
         """Move the estimated centre toward the one the measured contacts imply.

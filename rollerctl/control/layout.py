@@ -14,10 +14,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollerctl.configurations import configuration
-from rollerctl.control.constraints import Constraint, Fixed, FixedRates, Hold, NoSlip, PivotSync
+from rollerctl.control.constraints import (
+    Constraint,
+    Fixed,
+    FixedRates,
+    Hold,
+    NoSlip,
+    PivotSync,
+    SpinFollows,
+)
 from rollerctl.control.context import LINEAR, ROWS_PER_CONTACT, SPIN
 from rollerctl.control.limits import JointBox, Limit, TwistBound
-from rollerctl.control.roles import PRESSING, Role, pivot_targets, transition_roles
+from rollerctl.control.roles import DRIVING, PRESSING, Role, pivot_targets, transition_roles
 from rollerctl.control.settings import ControllerSettings
 from rollerctl.control.terms import (
     Approach,
@@ -60,8 +68,9 @@ class Layout:
     limits: tuple[Limit, ...]
     pivot_errors: tuple[tuple[int, float], ...]
     approach: Approach | None
-    odometry_primary: np.ndarray  # rows of ContactRows.flat: the driving contacts'
-    odometry_secondary: np.ndarray  # ... and the supports' linear rows
+    #: The estimate's tiers of rows of ContactRows.flat: the driving contacts' (and a soft
+    #: finger's spin), the supports' linear rows, the spin of contacts that may slip.
+    odometry_tiers: tuple[np.ndarray, ...]
     pressing: tuple[int, ...]  # fingers whose proximal presses into the object
 
     @property
@@ -72,7 +81,7 @@ class Layout:
     @property
     def drive_fingers(self) -> tuple[int, ...]:
         """Fingers whose no-slip rows drive the object (odometry's primary rows)."""
-        return tuple(i for i in FINGERS if self.roles[i] in (Role.DRIVE, Role.DRIVE_POINT))
+        return tuple(i for i in FINGERS if self.roles[i] in DRIVING)
 
     @property
     def support_fingers(self) -> tuple[int, ...]:
@@ -93,6 +102,7 @@ def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSett
     pivots = pivot_targets(goal)
     moving = set(goal.moving_joints().tolist())
     w_linear = 1.0 / s.length_scale_m**2  # [cost] / [m/s]², as the twist's linear part
+    spin_weight = {Role.DRIVE: s.drive_spin_weight, Role.DRIVE_TORSION: s.torsion_weight}
 
     fixed: list[Fixed] = []
     still: list[int] = []
@@ -133,7 +143,9 @@ def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSett
     terms: list[Term | None] = [
         TwistTracking(s.length_scale_m),
         Regularisation(s.regularisation),
-        DriveSpin(of_role(Role.DRIVE), s.drive_spin_weight) if of_role(Role.DRIVE) else None,
+        DriveSpin(of_role(Role.DRIVE, Role.DRIVE_TORSION), spin_weight, roles)
+        if of_role(Role.DRIVE, Role.DRIVE_TORSION)
+        else None,
         SupportSlip(of_role(Role.SUPPORT), s.slip_weight * w_linear, s.spin_weight)
         if of_role(Role.SUPPORT)
         else None,
@@ -148,8 +160,17 @@ def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSett
         if driven
         else None,
     ]
+    noslip = NoSlip(fingers, roles, s.gap_gain, s.gap_rate_max_m_s, s.compression_m)
+    resisting = [k for k, i in enumerate(fingers) if roles[i] in (Role.DRIVE, Role.DRIVE_TORSION)]
     constraints: list[Constraint | None] = [
-        NoSlip(fingers, roles, s.gap_gain, s.gap_rate_max_m_s, s.compression_m),
+        noslip,
+        SpinFollows(
+            noslip.rows,
+            tuple(resisting),
+            np.array([spin_weight[roles[fingers[k]]] for k in resisting]),
+        )
+        if resisting
+        else None,
         FixedRates(tuple(fixed), s.open_rate_rad_s) if fixed else None,
         PivotSync(p_fingers) if settled and len(p_fingers) >= 2 else None,
     ]
@@ -158,16 +179,17 @@ def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSett
         for i in FINGERS
         if roles[i] is not Role.OPEN and (t := pivots[i]) is not None
     )
-    primary: list[int] = []
-    secondary: list[int] = []
+    tiers: tuple[list[int], list[int], list[int]] = ([], [], [])
     for k, i in enumerate(fingers):
         base = ROWS_PER_CONTACT * k
-        if roles[i] in (Role.DRIVE, Role.DRIVE_POINT):
-            primary += [base + r for r in LINEAR]
-            if roles[i] is Role.DRIVE:  # a soft finger transmits its spin
-                primary.append(base + SPIN)
+        if roles[i] in DRIVING:
+            tiers[0].extend(base + r for r in LINEAR)
+        if roles[i] is Role.DRIVE:  # a soft finger transmits its spin
+            tiers[0].append(base + SPIN)
         elif roles[i] is Role.SUPPORT:
-            secondary += [base + r for r in LINEAR]
+            tiers[1].extend(base + r for r in LINEAR)
+        elif roles[i] is Role.DRIVE_TORSION:  # its spin may slip: the last evidence
+            tiers[2].append(base + SPIN)
     return Layout(
         source=source,
         goal=goal.name,
@@ -178,7 +200,6 @@ def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSett
         limits=(JointBox(model), TwistBound()),
         pivot_errors=pivot_errors,
         approach=approach,
-        odometry_primary=np.array(primary, dtype=int),
-        odometry_secondary=np.array(secondary, dtype=int),
+        odometry_tiers=tuple(np.array(t, dtype=int) for t in tiers),
         pressing=tuple(i for i in fingers if roles[i] in PRESSING),
     )

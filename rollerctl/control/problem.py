@@ -62,16 +62,16 @@ class QPProblem:
         fixed = [JOINT_NAMES.index(lab[4:]) for lab in self.eq_labels if lab.startswith("fix/")]
         return ~np.isin(np.arange(N_Q), fixed)
 
-    def odometry_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """No-slip rows ``J θ̇ = Gᵀ ν`` for the estimate: (J, Gᵀ) primary, (J, Gᵀ) secondary.
+    def odometry_rows(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """No-slip rows ``J θ̇ = Gᵀ ν`` for the estimate, tier by tier: [(J, Gᵀ), ...].
 
-        Primary: the driving contacts' linear rows (and a soft finger's spin row); secondary:
-        the supports' linear rows (they observe what the primary rows cannot).
+        The driving contacts' linear rows (and a soft finger's spin row); the supports'
+        linear rows (they observe what the first tier cannot); the spin rows of contacts
+        whose spin may slip (:func:`rollerctl.odometry.twist_from_joint_rates`).
         """
         flat = self.context.rows.flat
-        rows_p = flat[self.layout.odometry_primary]
-        rows_s = flat[self.layout.odometry_secondary]
-        return rows_p[:, :N_Q], -rows_p[:, N_Q:], rows_s[:, :N_Q], -rows_s[:, N_Q:]
+        rows = [flat[tier] for tier in self.layout.odometry_tiers]
+        return [(r[:, :N_Q], -r[:, N_Q:]) for r in rows]
 
     @property
     def pivot_error_rad(self) -> float:

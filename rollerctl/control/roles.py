@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from enum import Enum
 
-from rollerctl.configurations import MODES, Configuration
+from rollerctl.configurations import MODES, Configuration, configuration
 from rollerctl.params import FINGERS
 
 __all__ = [
     "CONTROL_ROLES",
+    "DRIVING",
     "PRESSING",
     "TOUCHING",
     "Role",
@@ -25,33 +26,40 @@ __all__ = [
 class Role(Enum):
     """What a finger does for the controller in a tick."""
 
-    DRIVE = "drive"  # soft finger: linear no-slip rows hard, spin about the normal penalised
+    DRIVE = "drive"  # soft finger: linear no-slip rows hard, spin transmitted (heavily penalised)
+    DRIVE_TORSION = "drive_torsion"  # linear rows hard, spin slip resisted by torsional friction
     DRIVE_POINT = "drive_point"  # point contact with friction: linear rows hard, spin free
     SUPPORT = "support"  # normal row hard (contact kept), tangential slip and spin penalised
     APPROACH = "approach"  # joining in a transition: gap closed by a soft term
     OPEN = "open"  # unused or leaving: proximal opened, roller stopped, pivot held
 
 
-_D, _P, _S, _O = Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT, Role.OPEN
+_D, _T, _P = Role.DRIVE, Role.DRIVE_TORSION, Role.DRIVE_POINT
+_S, _O = Role.SUPPORT, Role.OPEN
 #: Contact roles for control, per configuration (docs/controller.md). Fingers 1 and 2
-#: drive; finger 3, when used with them, is a support whose slip is penalised: it keeps
-#: contact and rolls along, and lets VVV produce T_Y (its proximal arc lifts its contact by
-#: (b + r)/a per unit retreat, which a hard soft finger cannot absorb). VVH's fingers are
-#: point contacts: Fig. 5's T_Z rolls the ball about X on them, a spin about their (nearly
-#: X) normals that a soft finger forbids.
+#: drive. Where the rollers move the object (H and V rollers), a spin of the object about a
+#: contact normal is slip that torsional friction resists but cannot forbid: off the
+#: nominal size the rollers tilt and R_Z, T_Z need some of it. Where the pivots move it
+#: (PPx), the spin is the transmission itself: soft fingers. Finger 3, when used with 1 and
+#: 2, is a support whose slip is penalised: it keeps contact and rolls along, and lets VVV
+#: produce T_Y (its proximal arc lifts its contact by (b + r)/a per unit retreat). VVH's
+#: fingers are point contacts: Fig. 5's T_Z rolls the ball about X on them, a spin about
+#: their (nearly X) normals.
 CONTROL_ROLES: dict[str, dict[int, Role]] = {
-    "HHx": {1: _D, 2: _D, 3: _O},
-    "VVx": {1: _D, 2: _D, 3: _O},
+    "HHx": {1: _T, 2: _T, 3: _O},
+    "VVx": {1: _T, 2: _T, 3: _O},
     "PPx": {1: _D, 2: _D, 3: _O},
     "VVH": {1: _P, 2: _P, 3: _P},
-    "VVV": {1: _D, 2: _D, 3: _S},
-    "HHH": {1: _D, 2: _D, 3: _S},
+    "VVV": {1: _T, 2: _T, 3: _S},
+    "HHH": {1: _T, 2: _T, 3: _S},
 }
 if set(CONTROL_ROLES) != set(MODES):  # pragma: no cover - a data error
     raise RuntimeError("CONTROL_ROLES must cover every configuration of Table II")
 
+#: Roles whose linear no-slip rows are hard: they move the object.
+DRIVING = frozenset({Role.DRIVE, Role.DRIVE_TORSION, Role.DRIVE_POINT})
 #: Roles whose proximal presses into the object (a preload on its target).
-PRESSING = frozenset({Role.DRIVE, Role.DRIVE_POINT, Role.SUPPORT})
+PRESSING = DRIVING | {Role.SUPPORT}
 #: Roles that keep a finger on the object (the contact fit uses them).
 TOUCHING = PRESSING
 
@@ -59,17 +67,21 @@ TOUCHING = PRESSING
 def transition_roles(source: str, goal: str) -> dict[int, Role]:
     """Roles while going from ``source`` to ``goal`` (equal names: the settled roles).
 
-    A finger used by both keeps the goal's role, one used only by the goal approaches, and
-    one the goal does not use opens.
+    A finger used by both keeps the goal's role, except that one whose pivot turns (its
+    roller changes between V, H and P) is a soft finger while it does: the pivot turns the
+    object through the contact's torsional friction, which the estimate must follow. A
+    finger used only by the goal approaches, and one the goal does not use opens.
     """
     src, dst = CONTROL_ROLES[source], CONTROL_ROLES[goal]
     if source == goal:
         return dict(dst)
+    turning = configuration(source).roles, configuration(goal).roles
     out: dict[int, Role] = {}
     for i in FINGERS:
         used_src, used_dst = src[i] is not Role.OPEN, dst[i] is not Role.OPEN
         if used_src and used_dst:
-            out[i] = dst[i]
+            pivot_turns = turning[0][i] != turning[1][i] and dst[i] in DRIVING
+            out[i] = Role.DRIVE if pivot_turns else dst[i]
         elif used_dst:
             out[i] = Role.APPROACH
         else:

@@ -22,6 +22,9 @@ class ControllerSettings:
     #: makes R_Z in VVV infeasible as soon as a roller tilts by a fraction of a degree (its
     #: normal gains a vertical component), and torsional friction is finite anyway.
     drive_spin_weight: float = 100.0  # [cost] / [rad/s]²
+    #: Spin slip of a contact whose roller moves the object (H and V rollers): resisted by
+    #: finite torsional friction, so only lightly penalised.
+    torsion_weight: float = 0.01  # [cost] / [rad/s]²
     #: Joints of a used finger that its configuration does not move (a P finger's proximal
     #: and roller): penalised, not locked, so that they absorb the small geometric
     #: mismatches of a real grasp (a hard lock makes PPx ill-posed off the exact pose).

@@ -4,6 +4,7 @@ from rollerctl.control.constraints.base import Constraint, Equality
 from rollerctl.control.constraints.fixed_rates import Fixed, FixedRates, Hold
 from rollerctl.control.constraints.noslip import NoSlip, gap_rate_m_s
 from rollerctl.control.constraints.pivot_sync import PivotSync
+from rollerctl.control.constraints.torsion import SpinFollows
 
 __all__ = [
     "Constraint",
@@ -13,5 +14,6 @@ __all__ = [
     "Hold",
     "NoSlip",
     "PivotSync",
+    "SpinFollows",
     "gap_rate_m_s",
 ]

@@ -17,7 +17,7 @@ import numpy as np
 from rollerctl.control.constraints.base import Constraint, Equality
 from rollerctl.control.context import LINEAR, NORMAL, ROWS_PER_CONTACT, TickContext
 from rollerctl.control.limits.base import Box
-from rollerctl.control.roles import Role
+from rollerctl.control.roles import DRIVING, Role
 from rollerctl.linalg import clamp
 
 __all__ = ["NoSlip", "gap_rate_m_s"]
@@ -53,7 +53,7 @@ class NoSlip(Constraint):
             if roles[i] is Role.SUPPORT:
                 rows.append(ROWS_PER_CONTACT * k + NORMAL)
                 labels.append(f"noslip/{i}/n")
-            elif roles[i] in (Role.DRIVE, Role.DRIVE_POINT):
+            elif roles[i] in DRIVING:
                 rows += [ROWS_PER_CONTACT * k + r for r in LINEAR]
                 labels += [f"noslip/{i}/{a}" for a in _AXES]
         self.rows = np.array(rows, dtype=int)  # into the tick's ContactRows.flat

@@ -1,8 +1,10 @@
-"""Drive spin: ``w_spin Σ (n_kᵀ(ω_roller,k − ω))²`` over the soft-finger driving contacts.
+"""Drive spin: ``Σ w_k (n_kᵀ(ω_roller,k − ω))²`` over the driving contacts that resist spin.
 
-Penalised rather than hard: a hard spin row makes R_Z in VVV infeasible as soon as a roller
-tilts by a fraction of a degree (its normal gains a vertical component), and torsional
-friction is finite anyway.
+A soft finger (PPx, a pivot turning in a transition) transmits spin: its weight is high,
+``drive_spin_weight``. Where the rollers move the object, a spin about the normal is slip
+that torsional friction resists but cannot forbid (off the nominal size the rollers tilt
+and R_Z or T_Z need some): ``torsion_weight``, low. Never hard: a hard spin row makes VVV
+R_Z infeasible as soon as a roller tilts by a fraction of a degree.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import numpy as np
 from rollerctl.control.context import TickContext
 from rollerctl.control.interface import Target
 from rollerctl.control.limits.base import Box
+from rollerctl.control.roles import Role
 from rollerctl.control.terms.base import Residual, Term
 
 __all__ = ["DriveSpin"]
@@ -22,9 +25,11 @@ class DriveSpin(Term):
 
     name = "drive_spin"
 
-    def __init__(self, fingers: tuple[int, ...], weight: float) -> None:
+    def __init__(
+        self, fingers: tuple[int, ...], weights: dict[Role, float], roles: dict[int, Role]
+    ) -> None:
         self.fingers = fingers
-        self.weight = np.full(len(fingers), weight)
+        self.weight = np.array([weights[roles[i]] for i in fingers])
 
     def residual(self, ctx: TickContext, target: Target, box: Box) -> Residual:
         """The spin rows of the driving contacts, toward 0."""
