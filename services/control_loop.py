@@ -34,6 +34,7 @@ from rollerctl.configurations import MODES, coupling_weights
 from rollerctl.contact import pose_from_position
 from rollerctl.control import Controller, Diagnostics, Target
 from rollerctl.control import JointState as MeasuredJoints
+from rollerctl.control.grasp_health import GraspHealth
 from rollerctl.messages import JointCommand, JointState, ObjectState
 from rollerctl.params import JOINT_NAMES
 from rollerctl.ratelimit import RateLimitedLog
@@ -71,6 +72,7 @@ class LoopStats:
     transition_progress: float = 1.0
     remainder_norm: float = 0.0
     detail: str = "starting"
+    grasp: GraspHealth | None = None  # the last tick's per-finger contact state
     tick_us: list[float] = field(default_factory=list)  # recent tick times (bounded)
 
     def record_tick_us(self, us: float, keep: int = 4096) -> None:
@@ -136,10 +138,17 @@ class ControlLoop:
         self._velocity_limit = controller.model.velocity_limit_rad_s
 
     def set_mode(self, mode: str) -> bool:
-        """Make ``mode`` the goal configuration; False (logged) for an unknown name."""
+        """Make ``mode`` the goal configuration; False (logged) for an unknown name.
+
+        A mode command also re-arms a controller that holds after a fault (the grasp is
+        judged afresh: with no object it faults again within the loss time).
+        """
         if mode not in MODES:
             self.errors_log.warning("mode", "mode %r refused", mode)
             return False
+        if self.controller.fault is not None:
+            log.info("re-armed after: %s", self.controller.fault)
+            self.controller.clear_fault()
         if mode != self.goal:
             self.goal = mode
             self.stats.mode_changes += 1
@@ -210,12 +219,18 @@ class ControlLoop:
             self.errors_log.error("tick", "tick failed, holding: %r", error)
             return self._hold(f"tick error: {error}")
         if diag.status != "solved" and s.qp_status == "solved":
-            log.warning("QP %s at theta=%s", diag.status, joints.position_rad.tolist())
+            if diag.status.startswith("fault"):
+                log.error("%s: rollers stopped, joints held", diag.status)
+            else:
+                log.warning("QP %s at theta=%s", diag.status, joints.position_rad.tolist())
         s.qp_status, s.qp_iterations = diag.status, diag.iterations
         s.configuration, s.transition_progress = diag.configuration, diag.progress
         s.remainder_norm = float(np.linalg.norm(diag.remainder))
+        s.grasp = diag.grasp
         if diag.status != "solved":
-            out = self._hold(f"qp {diag.status}")
+            out = self._hold(
+                diag.status if diag.status.startswith("fault") else f"qp {diag.status}"
+            )
             return TickOutput(out.command, diag, measured is not None)
         stamp = self.wall_clock()
         cmd = JointCommand(

@@ -125,11 +125,18 @@ class ControllerService:
             "last_tick_us": round(s.last_tick_us, 1),
             "max_tick_us": round(s.max_tick_us, 1),
             "qp_iterations": float(s.qp_iterations),
+            "fingers_lost": float(len(s.grasp.lost)) if s.grasp is not None else 0.0,
             "transition_progress": round(s.transition_progress, 3),
             "remainder_norm": round(s.remainder_norm, 6),
         }
         detail = f"{s.detail}; mode {s.configuration}; goal {self.loop.goal}; qp {s.qp_status}"
-        state = "ok" if s.detail == "running" else "degraded"
+        state = (
+            "fault"
+            if s.detail.startswith("fault")
+            else "ok"
+            if s.detail == "running"
+            else "degraded"
+        )
         return Status(component=COMPONENT, state=state, detail=detail, counters=counters)
 
     def run(self, node: Node) -> None:

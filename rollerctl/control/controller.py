@@ -22,11 +22,12 @@ from rollerctl.contact import ObjectShape, Sphere
 from rollerctl.control.command import JointReference, joint_command
 from rollerctl.control.context import N_NU, N_Q, TickContext
 from rollerctl.control.diagnostics import Diagnostics
+from rollerctl.control.grasp_health import GraspHealth, GraspMonitor
 from rollerctl.control.grip import GripTable
 from rollerctl.control.interface import Command, JointState, Target
 from rollerctl.control.layout import Layout, make_layout
 from rollerctl.control.problem import QPProblem, assemble
-from rollerctl.control.roles import CONTROL_ROLES, TOUCHING
+from rollerctl.control.roles import CONTROL_ROLES, DRIVING, TOUCHING
 from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.control.solvers import QPSolver, make_solver
 from rollerctl.control.transition import TransitionProgress
@@ -105,6 +106,11 @@ class Controller:
         self.yielding = Yielding(settings)
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
+        self.last_command: Command | None = None
+        self.grasp_monitor = GraspMonitor(settings)
+        self._expected_press = np.zeros(3)  # the last command's press per finger [rad]
+        #: Why the controller holds instead of manipulating (a lost object), until cleared.
+        self.fault: str | None = None
         #: Where the last tick's time went [µs]: estimate, context, assembly, solve, command.
         self.phase_us: dict[str, float] = dict.fromkeys(PHASES, 0.0)
 
@@ -143,8 +149,16 @@ class Controller:
         if configuration_name is not None:
             self.layout = self.layout_for(configuration_name, configuration_name)
         self.last_problem = None
+        self.last_command = None
+        self._expected_press[:] = 0.0
         self.yielding.reset()
         self.reference.reset()
+        self.clear_fault()
+
+    def clear_fault(self) -> None:
+        """Manipulate again after a fault (the grasp is judged afresh)."""
+        self.fault = None
+        self.grasp_monitor.reset()
 
     def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
         """Blend an external object pose measurement into the estimate."""
@@ -184,8 +198,14 @@ class Controller:
         if target.configuration != self.goal:  # a new transition (or its cancellation)
             self.layout = self.layout_for(self.active, target.configuration)
             self.progress.restart()
+        health = None
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
             self.odometry.integrate(self.last_problem.odometry_rows(), theta_dot, elapsed_s)
+            health = self._judge_grasp(theta, theta_dot, elapsed_s)
+            if health.lost and self.fault is None:
+                self.fault = health.reason
+        if self.fault is not None:
+            return self._safe(theta, f"fault: {self.fault}", target, grasp=health)
         self.model.update(theta)
         rollers = self.model.roller_kinematics()
         self._fit_contacts(rollers)
@@ -221,6 +241,7 @@ class Controller:
                 self.layout = self.layout_for(self.goal, self.goal)
         q_dot, nu = x[:N_Q], x[N_Q:]
         command = self._command(theta, q_dot, nu, problem, elapsed_s)
+        self.last_command = command
         t5 = clock()
         for name, a, b in zip(PHASES, (t0, t1, t2, t3, t4), (t1, t2, t3, t4, t5), strict=True):
             self.phase_us[name] = 1e6 * (b - a)
@@ -237,8 +258,27 @@ class Controller:
             object_pose_G=self.odometry.pose_G,
             x=x,
             problem=problem,
+            grasp=health,
         )
         return command, diag
+
+    def _judge_grasp(
+        self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float
+    ) -> GraspHealth:
+        """The grasp's health from the last command, the measurement and the estimate."""
+        problem, command = self.last_problem, self.last_command
+        press = np.full(3, np.nan)
+        slip = np.full(3, np.nan)
+        ctx = problem.context
+        closing = problem.proximal_closing
+        x = np.concatenate((theta_dot, self.odometry.twist))
+        for k, i in enumerate(ctx.fingers):
+            j = PROXIMAL_IDX[i - 1]
+            if command is not None:
+                press[i - 1] = closing[i - 1] * (command.position_rad[j] - theta[j])
+            if problem.layout.roles[i] in DRIVING:
+                slip[i - 1] = float(np.linalg.norm(ctx.rows.linear[k] @ x))
+        return self.grasp_monitor.update(press, self._expected_press, slip, elapsed_s)
 
     def _fit_contacts(self, rollers) -> None:
         """Move the estimated centre toward the one the measured contacts imply.
@@ -285,10 +325,11 @@ class Controller:
         preload[[i - 1 for i in pressing]] = s.preload_rad
         effort = self.effort_limits
         effort[PROXIMAL_IDX] *= 1.0 + s.yield_effort_gain * after
+        self._expected_press = preload * (1.0 - after)
         return joint_command(
             reference,
             q_dot,
-            preload * (1.0 - after),
+            self._expected_press,
             problem.proximal_closing,
             effort,
             self.model.lower_rad,
@@ -296,7 +337,12 @@ class Controller:
         )
 
     def _safe(
-        self, theta: np.ndarray, status: str, target: Target, iterations: int = 0
+        self,
+        theta: np.ndarray,
+        status: str,
+        target: Target,
+        iterations: int = 0,
+        grasp: GraspHealth | None = None,
     ) -> tuple[Command, Diagnostics]:
         """Zero rates, positions held (clipped to the limits), the grasp effort kept."""
         ok = theta.shape == (N_Q,) and np.isfinite(theta).all()
@@ -314,5 +360,6 @@ class Controller:
             progress=1.0 if self.active == self.goal else 0.0,
             active=self.active == self.goal,
             object_pose_G=self.odometry.pose_G,
+            grasp=grasp,
         )
         return Command(hold, np.zeros(N_Q), self.effort_limits), diag

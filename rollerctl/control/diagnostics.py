@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.control.context import N_Q
+from rollerctl.control.grasp_health import GraspHealth
 from rollerctl.control.problem import QPProblem
 from rollerctl.params import JOINT_NAMES
 
@@ -41,6 +42,7 @@ class Diagnostics:
     object_pose_G: pin.SE3
     x: np.ndarray | None = None
     problem: QPProblem | None = None
+    grasp: GraspHealth | None = None  # per-finger contact state (None before the first tick)
 
     @property
     def active_limits(self) -> list[str]:

@@ -62,6 +62,13 @@ class ControllerSettings:
     #: Gain [-] of the per-tick correction of the object centre from the contact gaps of the
     #: measured joints (rollerctl.estimation); 0 disables it.
     contact_fit_gain: float = 1.0
+    #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
+    #: below this fraction of its commanded press for loss_time_s has lost the object; a
+    #: contact whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.
+    loss_press_fraction: float = 0.3
+    loss_time_s: float = 0.04
+    slip_speed_m_s: float = 0.005
+    slip_time_s: float = 0.05
     #: The QP solver of the hot path: "daqp" (dual active set, DAQP's workspace) or
     #: "proxsuite" (dense ProxQP, warm-started); see :mod:`rollerctl.control.solvers`.
     solver_backend: str = "daqp"

@@ -1,0 +1,105 @@
+"""Grasp health from the joints alone: is each finger on the object, slipping, or has it lost it?
+
+- **In contact**: a pressing finger is blocked by the object short of its target. Its
+  proximal target lies a preload past the contact (:mod:`rollerctl.control.command`), so the
+  measured angle stays about that preload behind it, and the current limit holds it there.
+- **Lost**: the finger reaches its target, because nothing stops it any more. A pressing
+  finger whose press (target − measured, toward the object) stays below
+  ``loss_press_fraction`` of the press it should have for ``loss_time_s`` has lost the
+  object (a finger that yields has no press to lose and is not judged).
+- **Slipping**: the measured joint rates disagree with the estimated object twist at the
+  contact (the no-slip residual of the estimate's rows) by more than ``slip_speed_m_s`` for
+  ``slip_time_s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rollerctl.control.settings import ControllerSettings
+from rollerctl.params import FINGERS
+
+__all__ = ["IN_CONTACT", "LOST", "NOT_PRESSING", "SLIPPING", "GraspHealth", "GraspMonitor"]
+
+IN_CONTACT, SLIPPING, LOST, NOT_PRESSING = "in_contact", "slipping", "lost", "not_pressing"
+
+
+@dataclass(frozen=True)
+class GraspHealth:
+    """Per finger (1..3): its state, its press [rad] and its contact's slip speed [m/s]."""
+
+    states: dict[int, str]
+    press_rad: dict[int, float] = field(default_factory=dict)
+    slip_m_s: dict[int, float] = field(default_factory=dict)
+    reason: str = ""
+
+    @property
+    def lost(self) -> tuple[int, ...]:
+        """Fingers that lost the object."""
+        return tuple(i for i, s in self.states.items() if s == LOST)
+
+    @property
+    def nominal(self) -> bool:
+        """No finger lost or slipping."""
+        return not self.reason
+
+
+class GraspMonitor:
+    """Judges each finger every tick from the last command, the measurement and the estimate."""
+
+    def __init__(self, settings: ControllerSettings) -> None:
+        self.settings = settings
+        self._low_s = np.zeros(len(FINGERS))  # how long each finger's press has been low
+        self._slip_s = np.zeros(len(FINGERS))
+
+    def reset(self) -> None:
+        """Forget the timers."""
+        self._low_s[:] = 0.0
+        self._slip_s[:] = 0.0
+
+    def update(
+        self,
+        press_rad: np.ndarray,
+        expected_press_rad: np.ndarray,
+        slip_m_s: np.ndarray,
+        elapsed_s: float,
+    ) -> GraspHealth:
+        """This tick's health.
+
+        Args:
+            press_rad: per finger (3), the last command's proximal target past the measured
+                angle, toward the object [rad] (NaN: the finger is not on the object).
+            expected_press_rad: the press each finger was commanded (0: not pressing).
+            slip_m_s: per finger (3), the no-slip residual speed of its contact (NaN: none).
+            elapsed_s: time since the last update [s].
+        """
+        s = self.settings
+        judged = expected_press_rad > 0.25 * s.preload_rad
+        low = judged & (press_rad < s.loss_press_fraction * expected_press_rad)
+        self._low_s = np.where(low, self._low_s + elapsed_s, 0.0)
+        slipping = np.nan_to_num(slip_m_s) > s.slip_speed_m_s
+        self._slip_s = np.where(slipping, self._slip_s + elapsed_s, 0.0)
+        states: dict[int, str] = {}
+        reasons: list[str] = []
+        for k, i in enumerate(FINGERS):
+            if self._low_s[k] >= s.loss_time_s:
+                states[i] = LOST
+                reasons.append(
+                    f"finger {i} lost the object (reached its target: press "
+                    f"{np.degrees(press_rad[k]):.2f}° of {np.degrees(expected_press_rad[k]):.2f}°)"
+                )
+            elif self._slip_s[k] >= s.slip_time_s:
+                states[i] = SLIPPING
+                reasons.append(f"finger {i} slipping ({1e3 * slip_m_s[k]:.1f} mm/s)")
+            elif judged[k]:
+                states[i] = IN_CONTACT
+            else:
+                states[i] = NOT_PRESSING
+        return GraspHealth(
+            states,
+            {i: float(press_rad[k]) for k, i in enumerate(FINGERS)},
+            {i: float(slip_m_s[k]) for k, i in enumerate(FINGERS)},
+            "; ".join(reasons),
+        )

@@ -1,0 +1,98 @@
+"""Grasp health in simulation: a lost object is found from the joints alone, and only then."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet
+import pytest
+
+from sim.lockstep import Lockstep
+from sim.scene import ObjectSpec, Scene
+
+TICK_S = 0.002
+
+
+def run_until_fault(loop: Lockstep, twist: np.ndarray, seconds: float) -> tuple[float | None, str]:
+    """Tick until the controller reports a fault; (time to it [s] or None, last status)."""
+    status = ""
+    for k in range(round(seconds / TICK_S)):
+        diag = loop.tick(twist)
+        status = diag.status if diag is not None else "no command"
+        if status.startswith("fault"):
+            return (k + 1) * TICK_S, status
+    return None, status
+
+
+NORMAL = [
+    ("VVV", [0, 0, 0, 0, 0, 0.5]),
+    ("VVV", [0, 0.01, 0, 0, 0, 0]),
+    ("HHx", [0.01, 0, 0, 0, 0, 0]),
+    ("HHx", [0, 0, 0.01, 0, 0, 0]),
+    ("PPx", [0, 0, 0, 0.5, 0, 0]),
+    ("VVH", [0, 0.01, 0, 0, 0, 0]),
+    ("VVx", [0, 0.01, 0, 0, 0, 0]),
+    ("HHH", [0, 0, -0.01, 0, 0, 0]),
+]
+
+
+@pytest.mark.parametrize(("mode", "twist"), NORMAL)
+def test_no_false_alarm_in_the_normal_motions(mode, twist):
+    """One second of each Table II motion: every finger stays in contact, no fault."""
+    loop = Lockstep(mode)
+    t, status = run_until_fault(loop, np.array(twist, dtype=float), 1.0)
+    assert t is None, status
+    assert loop.last.grasp is not None and loop.last.grasp.nominal
+
+
+def test_no_false_alarm_through_a_transition():
+    """VVV → HHx → VVV: the pivots turn, finger 3 leaves and comes back, nothing is lost."""
+    loop = Lockstep("VVV")
+    for mode in ("HHx", "VVV"):
+        loop.mode = mode
+        t, status = run_until_fault(loop, np.zeros(6), 3.0)
+        assert t is None, status
+    assert loop.controller.active == "VVV"
+
+
+def test_a_removed_object_is_reported_within_0_2_s_and_the_rollers_stop():
+    """The ball taken out of the hand: fault within 0.2 s, naming the fingers; rollers stop."""
+    loop = Lockstep("VVV")
+    loop.run(np.zeros(6), 0.2)
+    scene = loop.scene
+    pybullet.resetBasePositionAndOrientation(
+        scene.object, [0.5, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=scene.client
+    )
+    t, status = run_until_fault(loop, np.array([0, 0, 0, 0, 0, 0.5]), 0.5)
+    assert t is not None and t < 0.2, status
+    assert "lost the object" in status
+    loop.run(np.array([0, 0, 0, 0, 0, 0.5]), 0.1)  # commands keep coming: still held
+    rollers = loop.scene.joint_state().velocity_rad_s[[2, 5, 8]]
+    assert np.abs(rollers).max() < 0.1
+
+
+def test_an_object_pushed_out_is_reported_before_it_leaves():
+    """A valid but huge T_Y (0.49 m/s): the loss is reported and the ball stays in the hand."""
+    loop = Lockstep("VVV")
+    loop.run(np.zeros(6), 0.2)
+    start = loop.scene.object_state().position_m
+    t, status = run_until_fault(loop, np.array([0, 0.49, 0, 0, 0, 0]), 0.5)
+    assert t is not None and t < 0.2, status
+    loop.run(np.array([0, 0.49, 0, 0, 0, 0]), 0.3)
+    moved = np.linalg.norm(loop.scene.object_state().position_m - start)
+    assert moved < 0.01  # held where the fault stopped it (without the check: 42 mm out)
+
+
+def test_a_ball_too_heavy_for_the_grip_is_reported():
+    """A 1 kg ball held with the 50 g ball's grip slides out: the loss is reported."""
+    scene = Scene(ObjectSpec.sphere(0.03, 1.0))
+    loop = Lockstep("VVx", mass_kg=0.05, scene=scene)
+    t, _ = run_until_fault(loop, np.zeros(6), 1.0)
+    drop = loop.scene.object_state().position_m[2]
+    assert t is not None, f"not reported; ball at z = {drop:.3f} m"
+
+
+def test_running_off_the_end_of_travel_is_reported_not_silent():
+    """HHH T_Z up: finger 3 loses the ball after about 8 mm; the controller says so."""
+    loop = Lockstep("HHH")
+    t, status = run_until_fault(loop, np.array([0, 0, 0.01, 0, 0, 0]), 1.5)
+    assert t is not None and "finger 3" in status, status
