@@ -71,6 +71,18 @@ REASONS: tuple[str, ...] = (
     "not_unit_quaternion",  # |q| differs from 1 by more than QUATERNION_NORM_TOLERANCE
     "unknown_state",  # status state not in STATES
     "bad_name",  # empty/too long/wildcard component or source name
+    "too_deep",  # nesting beyond what the parser's recursion allows
+    "decode_error",  # any other exception while parsing (a bug in a parser, never a crash)
+)
+#: Reasons of receive-side checks (stamps: :class:`StampWindow`; joint commands:
+#: :class:`rollerctl.command_gate.CommandGate`; ``check_error``: a check that raised).
+CHECK_REASONS: tuple[str, ...] = (
+    "stale",
+    "future",
+    "incomplete",
+    "foreign",
+    "anonymous",
+    "check_error",
 )
 
 MAX_PAYLOAD_BYTES = 65536
@@ -85,6 +97,8 @@ MAX_CONTINUOUS_POSITION_RAD = 1e7  # [rad] |q| of a continuous joint (roller odo
 MAX_JOINT_VELOCITY_RAD_S = 100.0  # [rad/s] |q̇| of any joint
 MAX_JOINT_EFFORT = 100.0  # [N·m] |effort| of any joint
 MAX_NAME_LENGTH = 64  # characters of a component or source name
+TWIST_MAX_AGE_S = 0.2  # [s] a cmd/twist stamped longer ago is stale (the twist timeout)
+MAX_FUTURE_SKEW_S = 0.05  # [s] a stamp at most this far ahead of the receiver's clock
 _FORBIDDEN_NAME_CHARS = frozenset("/*$#?@ \t\r\n")
 _CONTINUOUS = frozenset(n for n in JOINT_NAMES if limits_of(n).continuous)
 
@@ -293,12 +307,29 @@ def decode(msg_type: type[M], payload: bytes | bytearray | memoryview | str) -> 
     if decoder is None:
         decoder = _DECODERS[msg_type] = msgspec.json.Decoder(msg_type)
     try:
+        return _parse(decoder, msg_type, payload)
+    except ValidationError:
+        raise
+    except RecursionError:
+        raise ValidationError("too_deep", "nesting too deep to parse") from None
+    except Exception as error:  # a payload must never raise anything else out of decode
+        raise ValidationError("decode_error", f"{type(error).__name__}: {error}"[:200]) from None
+
+
+def _parse(
+    decoder: msgspec.json.Decoder[Any],
+    msg_type: type[M],
+    payload: bytes | bytearray | memoryview | str,
+) -> M:
+    try:
         return decoder.decode(payload)
     except msgspec.ValidationError as error:
         raise ValidationError(_reason_of(error), str(error)) from None
     except msgspec.DecodeError as error:
         # Strict JSON has no NaN/Infinity; Python's json module writes them. Re-parse
         # leniently so that such payloads are reported as non_finite, not malformed.
+        if "nest" in str(error).lower():
+            raise ValidationError("too_deep", str(error)) from None
         try:
             obj = json.loads(bytes(payload) if not isinstance(payload, str) else payload)
         except (ValueError, UnicodeDecodeError):
@@ -307,6 +338,35 @@ def decode(msg_type: type[M], payload: bytes | bytearray | memoryview | str) -> 
         return msgspec.convert(obj, msg_type)
     except msgspec.ValidationError as error:
         raise ValidationError(_reason_of(error), str(error)) from None
+
+
+class StampWindow:
+    """Receive-side check: a message's ``stamp`` within ``[now - max_age_s, now + max_future_s]``.
+
+    ``now`` is the receiver's wall clock (``time.time()``) when the sample arrives: the stamp
+    is the sender's wall clock, so across machines the clocks must agree to within
+    ``max_future_s`` (NTP/chrony on the robot LAN; one clock on loopback). Freshness for the
+    controller's timeouts is measured on the local receive time (``Latest.age_s``), which no
+    clock difference affects; this check only refuses stamps that say the message is old or
+    from the future. Use as ``Latest(..., check=StampWindow(...))``.
+    """
+
+    def __init__(self, max_age_s: float, max_future_s: float = MAX_FUTURE_SKEW_S) -> None:
+        self.max_age_s = float(max_age_s)
+        self.max_future_s = float(max_future_s)
+
+    def __call__(self, msg: Any, sender: str = "", now_s: float = 0.0) -> tuple[str, str] | None:
+        """None if ``msg.stamp`` is in the window, else ``(reason, detail)``."""
+        age_s = time.time() - msg.stamp
+        if age_s > self.max_age_s:
+            return "stale", f"stamp {age_s:.3f} s old > {self.max_age_s:g} s"
+        if age_s < -self.max_future_s:
+            return "future", f"stamp {-age_s:.3f} s ahead > {self.max_future_s:g} s"
+        return None
+
+
+#: The default receive-side stamp check per message type (:meth:`Node.latest` applies it).
+STAMP_WINDOWS: dict[type, StampWindow] = {Twist: StampWindow(TWIST_MAX_AGE_S)}
 
 
 class RejectCounter:

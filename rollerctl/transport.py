@@ -58,7 +58,7 @@ import msgspec
 import zenoh
 
 from rollerctl.exceptions import RollerctlError, ValidationError
-from rollerctl.messages import RejectCounter, Status, decode, encode
+from rollerctl.messages import STAMP_WINDOWS, RejectCounter, Status, decode, encode
 
 DEFAULT_PREFIX = "rollerctl/hand0"
 DEFAULT_LISTEN = "tcp/127.0.0.1:0"
@@ -69,6 +69,9 @@ _KEY_FORBIDDEN = frozenset("*$#?@ ")
 log = logging.getLogger(__name__)
 
 M = TypeVar("M", bound=msgspec.Struct)
+#: A receive-side check of a decoded message: ``check(msg, sender, receive_time_s)`` returns
+#: None to keep it, or ``(reason, detail)`` to reject it (counted in the RejectCounter).
+Check = Callable[[M, str, float], "tuple[str, str] | None"]
 
 
 class NetworkPolicyError(RollerctlError):
@@ -276,10 +279,15 @@ class MessagePublisher:
         self._publisher = session.declare_publisher(
             key, encoding=zenoh.Encoding.APPLICATION_JSON, **options
         )
+        self._source_id = self._publisher.id
+        self._sequence = 0
 
     def put(self, msg: msgspec.Struct) -> None:
-        """Encode and send one message."""
-        self._publisher.put(encode(msg))
+        """Encode and send one message, with this publisher's source info (see sender_of)."""
+        self._sequence += 1
+        self._publisher.put(
+            encode(msg), source_info=zenoh.SourceInfo(self._source_id, self._sequence)
+        )
 
     @property
     def matching(self) -> bool:
@@ -301,6 +309,18 @@ class MessagePublisher:
         self._publisher.undeclare()
 
 
+def sender_of(sample: zenoh.Sample) -> str:
+    """Zenoh id of the session that published ``sample`` ("" when it carries no source info).
+
+    :class:`MessagePublisher` attaches its source info (publisher id and sequence number) to
+    every put; the sim and the bridge identify the owner of ``cmd/joints`` by it.
+    """
+    info = sample.source_info
+    if info is None or info.source_id is None:
+        return ""
+    return str(info.source_id.zid)
+
+
 def _decode_sample(
     sample: zenoh.Sample, msg_type: type[M], rejects: RejectCounter, source: str = ""
 ) -> tuple[str, M] | None:
@@ -312,14 +332,20 @@ def _decode_sample(
         return key, decode(msg_type, sample.payload.to_bytes())
     except ValidationError as error:
         rejects.reject_error(error, source or key)
-        return None
+    except Exception as error:  # decode() wraps its own; this is the last line of defence
+        rejects.reject("decode_error", repr(error)[:200], source or key)
+    return None
 
 
 class Latest(Generic[M]):
     """Subscriber callback keeping the latest valid message of one type.
 
     Pass the instance as the handler of ``session.declare_subscriber``. The callback only
-    decodes and swaps a reference under a lock: it never blocks the Zenoh thread.
+    decodes, applies the optional ``check`` (e.g. :class:`StampWindow`, the sim's and the
+    bridge's :class:`rollerctl.command_gate.CommandGate`) and swaps a reference under a
+    lock: it never blocks the Zenoh thread. Nothing in it can raise into Zenoh: every
+    exception while decoding or checking is a counted reject (``decode_error``,
+    ``check_error``).
 
     Attributes:
         received: Valid samples received so far.
@@ -331,10 +357,12 @@ class Latest(Generic[M]):
         msg_type: type[M],
         rejects: RejectCounter | None = None,
         source: str = "",
+        check: Check[M] | None = None,
     ) -> None:
         self.msg_type = msg_type
         self.rejects = rejects if rejects is not None else RejectCounter()
         self.source = source
+        self.check = check
         self.received = 0
         self.rejected = 0
         self._lock = threading.Lock()
@@ -353,10 +381,26 @@ class Latest(Generic[M]):
             return
         key, msg = decoded
         now = time.monotonic()
+        if self.check is not None and self._refused(msg, sample, now, key):
+            return
         with self._lock:
             self._msg, self._time_s, self._key = msg, now, key
             self.received += 1
             self._new.notify_all()
+
+    def _refused(self, msg: M, sample: zenoh.Sample, now_s: float, key: str) -> bool:
+        """Apply ``check``; a refusal (or a check that raises) is counted under its reason."""
+        assert self.check is not None
+        try:
+            verdict = self.check(msg, sender_of(sample), now_s)
+        except Exception as error:
+            verdict = ("check_error", repr(error)[:200])
+        if verdict is None:
+            return False
+        self.rejects.reject(verdict[0], verdict[1], self.source or key)
+        with self._lock:
+            self.rejected += 1
+        return True
 
     def get(self) -> M | None:
         """The latest valid message, or None if none has arrived."""
@@ -614,11 +658,29 @@ class Node:
         self._declared.append(pub)
         return pub
 
-    def latest(self, key: str, msg_type: type[M]) -> Latest[M]:
-        """Subscribe to ``key``, keeping the latest valid ``msg_type`` (rejects counted)."""
-        latest = Latest(msg_type, self.rejects, source=key)
+    def latest(self, key: str, msg_type: type[M], check: Check[M] | None = None) -> Latest[M]:
+        """Subscribe to ``key``, keeping the latest valid ``msg_type`` (rejects counted).
+
+        ``check`` defaults to :data:`rollerctl.messages.STAMP_WINDOWS` for the type (a
+        :class:`Twist` outside its stamp window is rejected as ``stale``/``future``).
+        """
+        if check is None:
+            check = STAMP_WINDOWS.get(msg_type)
+        latest = Latest(msg_type, self.rejects, source=key, check=check)
         self._declared.append(self._session().declare_subscriber(key, latest))
         return latest
+
+    def watch_alive(
+        self, component: str, callback: Callable[[zenoh.Sample], None]
+    ) -> zenoh.Subscriber:
+        """Liveliness subscriber on ``{p}/alive/{component}`` (history: a token up now is seen)."""
+        sub = (
+            self._session()
+            .liveliness()
+            .declare_subscriber(self.keys.alive(component), callback, history=True)
+        )
+        self._declared.append(sub)
+        return sub
 
     def subscribe(self, key: str, callback: Callable[[zenoh.Sample], None]) -> zenoh.Subscriber:
         """Declare a raw subscriber (the callback must not block)."""

@@ -5,12 +5,17 @@ same keys and payloads as ``rollerctl sim``. Each tick (default 200 Hz):
 
 1. faulted drivers are re-opened every ``recover_interval_s`` (recovery when the device
    returns);
-2. if the newest command is fresh (younger than ``cmd_timeout_s``, at most 0.1 s) and no
-   device is faulted, its targets are clamped to the joint limits again and written;
-   otherwise every driver *holds*: rollers to zero velocity, positions at their last target;
+2. if the newest *accepted* command is fresh (younger than ``cmd_timeout_s``, at most
+   0.1 s) and no device is faulted, its targets are clamped to the joint limits and the
+   grip ceiling again, position targets slewed at the joints' speed limits
+   (:mod:`rollerctl.actuation_limits`), and written; otherwise every driver *holds*:
+   rollers to zero velocity, positions at their last target;
 3. every healthy driver is read and the joints read are published (a faulted device's
    joints are left out: no stale value is ever published as a measurement).
 
+A command is accepted by the rule the sim follows too
+(:class:`rollerctl.command_gate.CommandGate`): complete (all nine joints) and from the
+owner of the hand; any other is dropped and counted, and never feeds the watchdog.
 A device fault in a tick makes the other devices hold in that same tick. SIGTERM, SIGINT and
 every error path end with several stop cycles (``Driver.stop``) before the ports close.
 Under systemd (``Type=notify``) the loop sends ``READY=1`` once and ``WATCHDOG=1`` as it runs.
@@ -30,6 +35,8 @@ import signal
 import sys
 import time
 
+from rollerctl.actuation_limits import SlewLimiter, clamp_effort
+from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.messages import JointCommand, JointState, Status
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
@@ -54,7 +61,8 @@ def clamp_command(command: JointCommand, config: BridgeConfig) -> Clamped:
     """Clamp every target of ``command`` to the joint limits of ``config``.
 
     Positions to [lower, upper] (not for rollers), velocities to ±velocity limit, effort
-    magnitude to [0, effort limit]. Joints not in the configuration are ignored.
+    magnitude to [0, effort limit] and, for a proximal, to ``config.grip_effort_max_nm``.
+    Joints not in the configuration are ignored.
     """
     targets: dict[str, JointTarget] = {}
     clamped = 0
@@ -65,7 +73,7 @@ def clamp_command(command: JointCommand, config: BridgeConfig) -> Clamped:
         lim = joint.limits
         q_c = q if lim.continuous else min(lim.upper_rad, max(lim.lower_rad, q))
         qd_c = min(lim.velocity_rad_s, max(-lim.velocity_rad_s, qd))
-        tau_c = min(lim.effort, abs(tau))
+        tau_c = min(lim.effort, clamp_effort(name, tau, config.grip_effort_max_nm))
         clamped += (q_c != q) + (qd_c != qd) + (tau_c != abs(tau))
         targets[name] = JointTarget(position_rad=q_c, velocity_rad_s=qd_c, effort=tau_c)
     return Clamped(targets, clamped)
@@ -88,7 +96,14 @@ class BridgeLoop:
             "faults": 0,
             "recoveries": 0,
         }
+        self.gate = CommandGate(config.joints, config.cmd_timeout_s, "bridge")
         self.commanding = False
+        self.slew = SlewLimiter(
+            (n for n, j in config.joints.items() if not j.limits.continuous),
+            {n: j.limits.velocity_rad_s for n, j in config.joints.items()},
+        )
+        self._measured_rad: dict[str, float] = {}
+        self._last_tick_s: float | None = None
 
     # -- lifecycle
 
@@ -141,6 +156,12 @@ class BridgeLoop:
                 self._try_open(driver, now)
         fresh = command is not None and age_s <= self.config.cmd_timeout_s and not self.faults
         clamped = clamp_command(command, self.config) if fresh and command is not None else None
+        dt_s = 0.0 if self._last_tick_s is None else now - self._last_tick_s
+        self._last_tick_s = now
+        if clamped is not None:
+            clamped = self._slewed(clamped, dt_s)
+        else:
+            self.slew.stop()
         if clamped is not None:
             self.counters["commands_applied"] += 1
             self.counters["clamped_values"] += clamped.clamped
@@ -166,6 +187,7 @@ class BridgeLoop:
                 if driver.name not in self.faults:
                     driver.stop()
             self.commanding = False
+        self._measured_rad.update({n: r.position_rad for n, r in readings.items()})
         if not readings:
             return None
         names = [n for n in self.config.joints if n in readings]
@@ -175,6 +197,23 @@ class BridgeLoop:
             velocity=[readings[n].velocity_rad_s for n in names],
             effort=[readings[n].effort for n in names],
         )
+
+    def _slewed(self, clamped: Clamped, dt_s: float) -> Clamped | None:
+        """Position targets moved toward the command at the speed limits; None: no reference.
+
+        A joint's first target starts at its measured position; until every position joint
+        has been measured once the bridge holds instead.
+        """
+        self.slew.seed(self._measured_rad)
+        if any(n not in self.slew.target_rad for n in self.slew.names):
+            return None
+        self.slew.command({n: t.position_rad for n, t in clamped.targets.items()})
+        self.slew.advance(dt_s)
+        targets = {
+            n: dataclasses.replace(t, position_rad=self.slew.target_rad.get(n, t.position_rad))
+            for n, t in clamped.targets.items()
+        }
+        return Clamped(targets, clamped.clamped)
 
     def health(self) -> tuple[str, str]:
         """(state, detail) for the status message."""
@@ -217,7 +256,8 @@ class RateMeter:
 def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
     """The bridge's main loop inside an open node; returns the exit code."""
     notifier = SystemdNotifier()
-    commands = node.latest(node.keys.cmd_joints, JointCommand)
+    commands = node.latest(node.keys.cmd_joints, JointCommand, check=loop.gate.check)
+    node.watch_alive(OWNER_COMPONENT, loop.gate.on_owner_token)
     state_pub = node.publisher(node.keys.state_joints)
     period_s = 1.0 / config.rate_hz
     overruns = 0
@@ -294,6 +334,7 @@ def main(argv: list[str] | None = None) -> int:
         state, detail = loop.health()
         counters = dict(loop.counters)
         counters["loop_hz"] = meter.update(counters["ticks"])
+        counters["owner_changes"] = loop.gate.owner_changes
         for driver in loop.drivers:
             counters.update(driver.counters())
         return Status(component="bridge", state=state, detail=detail, counters=counters)

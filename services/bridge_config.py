@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
 from rollerctl.exceptions import RollerctlError
 from rollerctl.params import FINGERS, JOINT_NAMES, ActuatorLimits, limits_of
 from services.drivers.base import JointMap
@@ -51,7 +52,7 @@ class DynamixelConfig:
     bus_watchdog_ms: int = 100  # register 98, unit 20 ms; 0 disables (not recommended)
     torque_constant_nm_per_a: float = 1.78  # XM430-W350 at 12 V: 4.1 N·m / 2.3 A
     current_limit_a: float = XM430_MAX_CURRENT_A
-    default_effort_nm: float = 1.0  # grip torque when a command carries effort 0
+    default_effort_nm: float = 0.3  # grip torque when a command carries effort 0
     reboot_on_hardware_error: bool = False  # True: the bridge reboots a servo in error
     max_consecutive_errors: int = 3  # failed sync reads in a row before the bus is faulted
 
@@ -76,6 +77,7 @@ class BridgeConfig:
     rate_hz: float = 200.0
     cmd_timeout_s: float = 0.05
     recover_interval_s: float = 0.5
+    grip_effort_max_nm: float = DEFAULT_GRIP_EFFORT_MAX_NM  # ceiling of any proximal effort
     extra: dict[str, Any] = field(default_factory=dict)
 
     def joints_of(self, kind: str) -> list[JointConfig]:
@@ -187,6 +189,9 @@ def parse_config(data: dict[str, Any]) -> BridgeConfig:
     if cmd_timeout_s > 0.1:
         raise ConfigError("bridge.cmd_timeout_s", "must be <= 0.1 s (stale commands stop rollers)")
     recover_interval_s = bridge.get("recover_interval_s", float, 0.5, check=_positive)
+    grip_effort_max_nm = bridge.get(
+        "grip_effort_max_nm", float, DEFAULT_GRIP_EFFORT_MAX_NM, check=_positive
+    )
     bridge.no_unknown()
 
     dxl = root.section("dynamixel")
@@ -207,7 +212,16 @@ def parse_config(data: dict[str, Any]) -> BridgeConfig:
             XM430_MAX_CURRENT_A,
             check=lambda v: "" if 0 < v <= XM430_MAX_CURRENT_A + 1e-9 else "not in (0, 3.21]",
         ),
-        default_effort_nm=dxl.get("default_effort_nm", float, 1.0, check=_non_negative),
+        default_effort_nm=dxl.get(
+            "default_effort_nm",
+            float,
+            min(0.3, grip_effort_max_nm),
+            check=lambda v: (
+                ""
+                if 0 <= v <= grip_effort_max_nm
+                else f"not in [0, bridge.grip_effort_max_nm = {grip_effort_max_nm:g}]"
+            ),
+        ),
         reboot_on_hardware_error=dxl.get("reboot_on_hardware_error", bool, False),
         max_consecutive_errors=dxl.get(
             "max_consecutive_errors", int, 3, check=lambda v: "" if 1 <= v <= 20 else "not 1..20"
@@ -246,6 +260,7 @@ def parse_config(data: dict[str, Any]) -> BridgeConfig:
         rate_hz=rate_hz,
         cmd_timeout_s=cmd_timeout_s,
         recover_interval_s=recover_interval_s,
+        grip_effort_max_nm=grip_effort_max_nm,
     )
 
 

@@ -15,11 +15,16 @@ and the 0.1 s command watchdog are wall-clock, as on the bridge; every ``stamp``
 
 Commands: proximal joints take ``position`` (target [rad]), ``velocity`` (feed-forward
 [rad/s]) and ``effort`` (force limit [N·m]: this is the grasp force; 0 means limp);
-pivots take ``position`` and ``velocity``; rollers take ``velocity``. Names may be a subset.
-Values are clipped to the joint limits. A payload that does not decode or validate is
-dropped and counted (``rejected_<reason>`` in the status counters). No fresh command for
-0.1 s: the rollers stop and the joints hold their present positions, keeping the grasp
-force. SIGTERM/SIGINT: rollers stopped, a last state published, token dropped, exit 0.
+pivots take ``position`` and ``velocity``; rollers take ``velocity``. The bridge's rule
+(:class:`rollerctl.command_gate.CommandGate`): only a complete command (all nine joints)
+from the owner of the hand is executed and feeds the watchdog; a partial, empty, anonymous
+or foreign one is dropped and counted. Values are clipped to the joint limits, the
+proximal efforts to ``--grip-effort-max``, and position targets follow at the joints'
+speed limits (:mod:`rollerctl.actuation_limits`). A payload that does not decode or
+validate is dropped and counted (``rejected_<reason>`` in the status counters). No accepted
+command for 0.1 s: the rollers stop and the joints hold their present positions, keeping
+the grasp force. SIGTERM/SIGINT: rollers stopped, a last state published, token dropped,
+exit 0.
 """
 
 from __future__ import annotations
@@ -33,6 +38,8 @@ import threading
 import time
 from pathlib import Path
 
+from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
+from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.configurations import MODES, nominal_grasp
 from rollerctl.exceptions import NoDisplay, RollerctlError, ValidationError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
@@ -74,6 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=DEFAULT_SQUEEZE_EFFORT,
         help="proximal force limit of the initial grasp [N·m]",
+    )
+    parser.add_argument(
+        "--grip-effort-max",
+        type=float,
+        default=DEFAULT_GRIP_EFFORT_MAX_NM,
+        help="ceiling of any commanded proximal effort [N·m], whatever cmd/joints says "
+        f"(default {DEFAULT_GRIP_EFFORT_MAX_NM})",
     )
     parser.add_argument(
         "--speed", type=float, default=1.0, help="sim time per wall time (faster than real time)"
@@ -165,6 +179,7 @@ class SimLoop:
         self._cmd_age_s = math.inf
         self.unpublishable: dict[str, int] = {}  # states beyond the protocol's bounds
         self.errors_log = RateLimitedLog(log, interval_s=1.0)
+        self.gate = CommandGate(JOINT_NAMES, COMMAND_TIMEOUT_S, COMPONENT)
 
     # -- status (called from the node's status thread)
     def status(self) -> Status:
@@ -186,6 +201,7 @@ class SimLoop:
             "speed": self.speed,
             "lag_resets": float(self.lag_resets),
             "cmd_applied": float(self.cmd_applied),
+            "owner_changes": float(self.gate.owner_changes),
             "cmd_age_s": round(min(self._cmd_age_s, 1e9), 4),
             "holding": float(self.scene.held),
             "fingers_in_grasp": float(len(self.scene.fingers_in_grasp)),
@@ -229,7 +245,8 @@ class SimLoop:
         scene, dt = self.scene, self.scene.timestep_s
         state_pub = node.publisher(node.keys.state_joints)
         object_pub = node.publisher(node.keys.sim_object)
-        cmd = node.latest(node.keys.cmd_joints, JointCommand)
+        cmd = node.latest(node.keys.cmd_joints, JointCommand, check=self.gate.check)
+        node.watch_alive(OWNER_COMPONENT, self.gate.on_owner_token)
         state_period = 1.0 / self.args.state_rate
         object_period = 1.0 / self.args.object_rate
         snapshot_period = self.args.snapshot_period
@@ -317,8 +334,14 @@ def main(argv: list[str] | None = None) -> int:
         if not (math.isfinite(value) and value > 0):
             print(f"rollerctl sim: --{flag.replace('_', '-')} must be > 0", file=sys.stderr)
             return 2
-    if not (0.0 <= args.effort <= 4.1 and 0.0 < args.friction <= 5.0):
-        print("rollerctl sim: --effort in [0, 4.1] N·m, --friction in (0, 5]", file=sys.stderr)
+    if not (0.0 < args.grip_effort_max <= 4.1):
+        print("rollerctl sim: --grip-effort-max in (0, 4.1] N·m", file=sys.stderr)
+        return 2
+    if not (0.0 <= args.effort <= args.grip_effort_max and 0.0 < args.friction <= 5.0):
+        print(
+            "rollerctl sim: --effort in [0, --grip-effort-max] N·m, --friction in (0, 5]",
+            file=sys.stderr,
+        )
         return 2
     try:
         grasp = nominal_grasp(args.mode, radius=args.radius)
@@ -347,6 +370,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         loop = SimLoop(scene, args)
         scene.command_timeout_s = COMMAND_TIMEOUT_S
+        scene.grip_effort_max_nm = args.grip_effort_max
         with Node(
             COMPONENT, config_from_args(args), args.prefix, status_provider=loop.status
         ) as node:

@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet
 
+from rollerctl.actuation_limits import SlewLimiter, clamp_effort
 from rollerctl.exceptions import NoDisplay
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE, limits_of
 from rollerctl.urdf import URDF_PATH
@@ -257,6 +258,9 @@ class Scene:
         self._position = {n: 0.0 for n in JOINT_NAMES}
         self._velocity = {n: 0.0 for n in JOINT_NAMES}
         self._effort = {n: self._default_effort(n) for n in JOINT_NAMES}
+        # position targets follow the commanded ones at the joints' speed limits
+        self.slew = SlewLimiter(n for n in JOINT_NAMES if not limits_of(n).continuous)
+        self.grip_effort_max_nm = limits_of("proximal_1").effort  # rollerctl sim lowers it
         self._held = False
         self.command_timeout_s = COMMAND_TIMEOUT_S
         self.last_command_s = -math.inf
@@ -323,6 +327,7 @@ class Scene:
             pybullet.resetJointState(self.hand, self.joint_index[name], q, 0.0, physicsClientId=c)
             self._position[name] = q
             self._velocity[name] = 0.0
+        self.slew.reset(self._position)
         pybullet.resetBasePositionAndOrientation(
             self.object,
             [float(v) for v in object_position_G],
@@ -377,6 +382,7 @@ class Scene:
             pybullet.resetJointState(self.hand, j, q0, 0.0, physicsClientId=c)
             lim = limits_of(name)
             self._position[name] = _clip(q0 + sign * squeeze_rad, lim.lower_rad, lim.upper_rad)
+            self.slew.reset({name: self._position[name]})
             self._effort[name] = _clip(effort, 0.0, lim.effort)
             fingers.append(i)
         self.fingers_in_grasp = tuple(fingers)
@@ -402,19 +408,26 @@ class Scene:
         return self._held
 
     def set_targets(self, targets: JointTargets) -> None:
-        """Set joint targets (missing names keep theirs); every value is clipped to limits."""
+        """Set joint targets (missing names keep theirs); every value is clipped to limits.
+
+        Positions are goals that the applied targets follow at the joint's speed limit
+        (:class:`rollerctl.actuation_limits.SlewLimiter`, advanced by :meth:`step`); a
+        proximal effort is clipped to ``grip_effort_max_nm`` too.
+        """
+        goals: dict[str, float] = {}
         for name, value in targets.position_rad.items():
             if name in self._position and math.isfinite(value):
                 lim = limits_of(name)
                 if not lim.continuous:
-                    self._position[name] = _clip(value, lim.lower_rad, lim.upper_rad)
+                    goals[name] = _clip(value, lim.lower_rad, lim.upper_rad)
+        self.slew.command(goals)
         for name, value in targets.velocity_rad_s.items():
             if name in self._velocity and math.isfinite(value):
                 vmax = limits_of(name).velocity_rad_s
                 self._velocity[name] = _clip(value, -vmax, vmax)
         for name, value in targets.effort.items():
             if name.startswith("proximal") and name in self._effort and math.isfinite(value):
-                self._effort[name] = _clip(value, 0.0, limits_of(name).effort)
+                self._effort[name] = clamp_effort(name, max(0.0, value), self.grip_effort_max_nm)
         self._held = False
         self._apply()
 
@@ -431,6 +444,7 @@ class Scene:
             if not name.startswith("roller"):
                 self._position[name] = float(q[k])
             self._velocity[name] = 0.0
+        self.slew.reset(self._position)
         self._held = True
         self._apply()
 
@@ -467,8 +481,12 @@ class Scene:
 
     # ------------------------------------------------------------------ stepping, state
     def step(self, n: int = 1) -> None:
-        """Advance the physics by ``n`` timesteps."""
+        """Advance the physics by ``n`` timesteps (position targets slewing toward goals)."""
         for _ in range(n):
+            if not self.slew.settled:
+                self.slew.advance(self.timestep_s)
+                self._position.update(self.slew.target_rad)
+                self._apply()
             pybullet.stepSimulation(physicsClientId=self.client)
         self.time_s += n * self.timestep_s
 

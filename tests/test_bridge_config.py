@@ -106,7 +106,7 @@ def test_clamp_command_to_limits():
     )
     clamped = clamp_command(command, config)
     assert clamped.targets["proximal_1"].position_rad == limits_of("proximal_1").upper_rad
-    assert clamped.targets["proximal_1"].effort == limits_of("proximal_1").effort
+    assert clamped.targets["proximal_1"].effort == config.grip_effort_max_nm  # 80 -> 0.5
     assert clamped.targets["pivot_2"].position_rad == 0.0
     assert clamped.targets["roller_1"].velocity_rad_s == -limits_of("roller_1").velocity_rad_s
     assert clamped.targets["roller_1"].position_rad == 1e6  # continuous: not a position joint

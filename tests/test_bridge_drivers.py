@@ -81,7 +81,7 @@ def test_xm430_command_scaling_and_state(dxl):
     targets = {
         "proximal_1": JointTarget(0.5, 0.0, 0.5),
         "proximal_2": JointTarget(0.5, 0.0, 2.0),
-        "proximal_3": JointTarget(-0.2, 0.0, 0.0),  # effort 0: the configured default 1 N·m
+        "proximal_3": JointTarget(-0.2, 0.0, 0.0),  # effort 0: the configured default 0.3 N·m
     }
     deadline = time.monotonic() + 3.0
     state: dict = {}
@@ -100,7 +100,7 @@ def test_xm430_command_scaling_and_state(dxl):
     assert servos["3"]["goal_position"] == pulse(-0.2 + 0.1)
     assert servos["1"]["goal_current"] == round(0.5 / 1.78 / 2.69e-3)
     assert servos["2"]["goal_current"] == round(2.0 / 1.78 / 2.69e-3)
-    assert servos["3"]["goal_current"] == round(1.0 / 1.78 / 2.69e-3)
+    assert servos["3"]["goal_current"] == round(0.3 / 1.78 / 2.69e-3)
     for name, target in targets.items():
         assert state[name].position_rad == pytest.approx(target.position_rad, abs=0.01)
 

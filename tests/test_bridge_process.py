@@ -170,14 +170,18 @@ def rig(tmp_path_factory):
     rig.close()
 
 
-MOVE = {
-    "proximal_1": (0.4, 0.0, 1.5),
-    "proximal_3": (2.0, 0.0, 50.0),  # beyond 60° and beyond 4.1 N·m: clamped
+MOVE = {  # a complete command (the bridge executes no other)
+    "proximal_1": (0.4, 0.0, 0.4),
+    "proximal_2": (0.0, 0.0, 0.3),
+    "proximal_3": (2.0, 0.0, 50.0),  # beyond 60° and beyond the grip ceiling: clamped
     "pivot_1": (0.6, 0.0, 0.0),
     "pivot_2": (1.0, 0.0, 0.0),  # finger 2's pivot lives in [-90°, 0°]: clamped to 0
+    "pivot_3": (0.0, 0.0, 0.0),
     "roller_1": (0.0, 3.0, 0.0),
+    "roller_2": (0.0, 0.0, 0.0),
     "roller_3": (0.0, 50.0, 0.0),  # beyond 10 rad/s: clamped
 }
+GRIP_EFFORT_MAX_NM = 0.5  # deploy/bridge.toml
 
 
 def _pulse(rad: float) -> int:
@@ -199,6 +203,7 @@ def test_commands_reach_the_registers_clamped_and_state_comes_back(rig):
     def arrived():
         servos, firmware = rig.servos(), rig.firmware()
         ok = firmware["roller_cmd_mrad_s"] == [3000, 0, 10000]
+        ok = ok and servos["3"]["goal_position"] == _pulse(math.radians(60.0))  # slewed there
         return (servos, firmware) if ok and servos["1"]["present_position"] > 2200 else None
 
     # Commands keep coming while the devices are read (else the bridge's 50 ms stale-command
@@ -208,14 +213,14 @@ def test_commands_reach_the_registers_clamped_and_state_comes_back(rig):
         time.sleep(0.05)
         state = rig.state.get().as_dict()
     assert servos["1"]["goal_position"] == _pulse(0.4)
-    assert servos["1"]["goal_current"] == round(1.5 / 1.78 / 2.69e-3)
+    assert servos["1"]["goal_current"] == round(0.4 / 1.78 / 2.69e-3)
     assert servos["3"]["goal_position"] == _pulse(math.radians(60.0))
-    assert servos["3"]["goal_current"] == round(2.0 / 2.69e-3)  # current_limit_a = 2.0 A
+    assert servos["3"]["goal_current"] == round(GRIP_EFFORT_MAX_NM / 1.78 / 2.69e-3)
     # no goal outside the position limits or beyond the current limit ever reached a servo
     refused = [r for s in servos.values() for r in s["refused_writes"]]
     assert not [r for r in refused if "outside" in r or "beyond" in r], refused
     assert firmware["pivot_mrad"][:2] == [600, 0]
-    assert set(state) == set(MOVE) | {"proximal_2", "pivot_3", "roller_2"}
+    assert set(state) == set(MOVE)
     assert state["proximal_1"][0] == pytest.approx(0.4, abs=0.05)
     assert state["pivot_1"][0] == pytest.approx(0.6)
     assert state["roller_1"][1] == pytest.approx(3.0)
@@ -247,8 +252,10 @@ PUBLISHER = textwrap.dedent(
     from rollerctl.transport import MessagePublisher, make_config, open_session
     session = open_session(make_config(connect=[sys.argv[1]]))
     pub = MessagePublisher(session, sys.argv[2])
-    while True:
-        pub.put(JointCommand(name=["roller_2"], position=[0.0], velocity=[4.0], effort=[0.0]))
+    names = [f"{k}_{i}" for i in (1, 2, 3) for k in ("proximal", "pivot", "roller")]
+    velocity = [4.0 if n == "roller_2" else 0.0 for n in names]
+    while True:  # a complete command: roller_2 at 4 rad/s, the other joints at 0
+        pub.put(JointCommand(name=names, position=[0.0] * 9, velocity=velocity, effort=[0.0] * 9))
         time.sleep(0.01)
     """
 )

@@ -16,10 +16,10 @@ from rollerctl.messages import JointCommand, JointState, ObjectState, Status
 from rollerctl.params import JOINT_NAMES
 from rollerctl.transport import (
     Keys,
+    MessagePublisher,
     alive_components,
     make_config,
     open_session,
-    publish,
     subscribe_latest,
     wait_alive,
 )
@@ -94,13 +94,18 @@ def test_sim_process_publishes_obeys_commands_and_stops_on_sigterm(tmp_path: Pat
         assert 0.05 < ball.position[2] < 0.15  # held in the hand, not on the palm
         assert status.wait(2.0) is not None and status.get().detail == "ready"
 
-        # Spin the rollers with a fresh command stream: the ball turns about Z.
+        # Spin the rollers with a fresh stream of complete commands (the other joints held
+        # where they are, the proximals at the sim's squeeze): the ball turns about Z.
         command = JointCommand(
-            name=ROLLERS, position=[0.0] * 3, velocity=[4.0] * 3, effort=[0.0] * 3
+            name=state.name,
+            position=state.position,
+            velocity=[4.0 if n in ROLLERS else 0.0 for n in state.name],
+            effort=[0.3 if n.startswith("proximal") else 0.0 for n in state.name],
         )
+        commands = MessagePublisher(session, keys.cmd_joints)
         deadline = time.monotonic() + 0.8
         while time.monotonic() < deadline:
-            publish(session, keys.cmd_joints, command)
+            commands.put(command)
             time.sleep(0.02)
         spinning = dict(zip(joints.get().name, joints.get().velocity, strict=True))
         assert all(spinning[r] > 3.0 for r in ROLLERS)
