@@ -29,8 +29,10 @@ Public API:
 - :class:`Node`: context manager for a service process: session, liveliness token
   ``{p}/alive/{component}``, ``{p}/status/{component}`` at ~2 Hz from a status provider,
   SIGTERM/SIGINT handlers that set ``node.stop``, orderly close.
-- ``alive_components(session, keys, timeout_s)`` (one liveliness query) and
-  ``wait_alive(session, keys, components, timeout_s)`` (raises :class:`NotAliveError`).
+- ``alive_components(session, keys, timeout_s)`` (one liveliness query),
+  ``wait_alive(session, keys, components, timeout_s)`` (raises :class:`NotAliveError`) and
+  ``token_up(config, key, wait_s)`` (is another process's token up? from a short session).
+- ``sender_of(sample)``: the Zenoh id of the publishing session (source info), "" if none.
 
 Example (a service)::
 
@@ -494,6 +496,29 @@ def alive_components(session: zenoh.Session, keys: Keys, timeout_s: float = 1.0)
         if reply.ok is not None:
             alive.add(Keys.component_of(reply.ok.key_expr))
     return alive
+
+
+def token_up(config: zenoh.Config, key: str, wait_s: float = 0.5) -> bool:
+    """Whether a liveliness token on ``key`` is up, seen from a short-lived session.
+
+    For a process that must not start beside another one (a second controller under the
+    same prefix): opens a session with ``config``, watches ``key`` with history for up to
+    ``wait_s`` (time for the links and gossip to come up) and closes it.
+    """
+    seen = threading.Event()
+    # the probe must not take the process's own listening port
+    config.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
+
+    def on_token(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            seen.set()
+
+    with zenoh.open(config) as session:
+        subscriber = session.liveliness().declare_subscriber(key, on_token, history=True)
+        try:
+            return seen.wait(wait_s)
+        finally:
+            subscriber.undeclare()
 
 
 def wait_alive(

@@ -38,7 +38,7 @@ from rollerctl.model import HandModel
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.ratelimit import RateLimitedLog
 from rollerctl.systemd import SystemdNotifier
-from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
+from rollerctl.transport import Keys, Node, add_zenoh_arguments, config_from_args, token_up
 
 COMPONENT = "controller"
 #: Longest period [s] a tick integrates over (odometry, joint references): a tick that comes
@@ -317,6 +317,13 @@ def main(argv: list[str] | None = None) -> int:
     if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 5000.0):
         print("rollerctl controller: --rate must be within [1, 5000] Hz", file=sys.stderr)
         return 2
+    if token_up(config_from_args(args), Keys(args.prefix).alive(COMPONENT)):
+        print(
+            f"rollerctl controller: another controller is alive under {args.prefix} "
+            "(one owner per hand); not starting",
+            file=sys.stderr,
+        )
+        return 1
     service = ControllerService(args)
     with Node(COMPONENT, config_from_args(args), args.prefix, service.status) as node:
         log.info("controller up: %s at %.0f Hz, prefix %s", args.mode, args.rate, args.prefix)

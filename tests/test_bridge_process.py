@@ -308,7 +308,8 @@ def _healthy(rig) -> None:
         rig.stream(0.05, **MOVE)
         msg, t = rig.status.get_with_time()
         fresh = msg is not None and t > time.monotonic() - 0.3 and msg.state == "ok"
-        return fresh and rig.firmware()["roller_cmd_mrad_s"] == [3000, 0, 10000]
+        at_rest = rig.servos()["1"]["goal_position"] == _pulse(0.4)  # slewed there
+        return fresh and at_rest and rig.firmware()["roller_cmd_mrad_s"] == [3000, 0, 10000]
 
     _wait(ok, 10.0, "a healthy, commanding bridge", poll_s=0.0)
 
@@ -359,6 +360,77 @@ def test_corrupted_packets_fault_and_recover(rig):
     """A burst of corrupt status packets: fault, rollers stopped; clean again: recovery."""
     _fault_cycle(rig, "corrupt 100000", "corrupt 0", rig.dxl, "consecutive")
     assert rig.bridge_status(time.monotonic()).counters["dxl_comm_errors"] >= 3
+
+
+def test_partial_and_empty_commands_are_refused_and_never_feed_the_watchdog(rig):
+    """The sim's rule: a partial or empty cmd/joints is counted, not executed; rollers stop."""
+    _healthy(rig)
+    before = rig.bridge_status(time.monotonic()).counters.get("rejected_incomplete", 0)
+    sent = 0
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        rig.send(roller_1=(0.0, 5.0, 0.0))  # partial: roller_1 only
+        rig.send()  # empty
+        sent += 2
+        time.sleep(0.01)
+    assert rig.firmware()["roller_cmd_mrad_s"] == [0, 0, 0]  # the watchdog was not fed
+    status = rig.bridge_status(time.monotonic() + 0.1)
+    assert status.counters["rejected_incomplete"] - before >= 0.9 * sent
+
+
+def test_a_foreign_session_is_refused_while_the_owner_commands(rig):
+    """Complete commands from a second session, while the owner streams: counted, not obeyed.
+
+    The owner holds an ``alive/controller`` token, as a controller does: without one, an
+    owner silent for the command timeout (a stall of this loaded test process) may be
+    replaced.
+    """
+    other = open_session(make_config(connect=[rig.hub]))
+    token = rig.session.liveliness().declare_token(KEYS.alive("controller"))
+    try:
+        forged = MessagePublisher(other, KEYS.cmd_joints)
+        assert forged.wait_matching(5.0)
+        reverse = dict(MOVE, roller_1=(0.0, -5.0, 0.0))
+        names = list(reverse)
+        message = JointCommand(
+            name=names,
+            position=[reverse[n][0] for n in names],
+            velocity=[reverse[n][1] for n in names],
+            effort=[reverse[n][2] for n in names],
+        )
+        with rig.streaming(**MOVE):
+            _wait(lambda: rig.firmware()["roller_cmd_mrad_s"] == [3000, 0, 10000], 10.0, "MOVE")
+            before = rig.bridge_status(time.monotonic()).counters.get("rejected_foreign", 0)
+            seen = set()
+            end = time.monotonic() + 0.5
+            while time.monotonic() < end:
+                forged.put(message)
+                seen.add(rig.firmware()["roller_cmd_mrad_s"][0])
+            status = rig.bridge_status(time.monotonic() + 0.1)
+    finally:
+        token.undeclare()
+        other.close()
+    assert 3000 in seen and -5000 not in seen  # roller_1 obeyed the owner, never reversed
+    assert status.counters["rejected_foreign"] - before >= 10
+    assert status.counters["owner_changes"] >= 1
+
+
+def test_position_targets_are_slewed_at_the_speed_limit(rig):
+    """A proximal target that jumps 0.9 rad reaches the servo over >= 0.15 s, not at once."""
+    with rig.streaming(**MOVE):
+        _wait(lambda: rig.servos()["1"]["goal_position"] == _pulse(0.4), 10.0, "proximal_1 at 0.4")
+    goals: list[tuple[float, int]] = []
+    with rig.streaming(**dict(MOVE, proximal_1=(-0.5, 0.0, 0.4))):
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end and (not goals or goals[-1][1] != _pulse(-0.5)):
+            goals.append((time.monotonic(), rig.servos()["1"]["goal_position"]))
+    assert goals[-1][1] == _pulse(-0.5)
+    moving = [t for t, g in goals if g != _pulse(0.4)]
+    duration_s = goals[-1][0] - moving[0]
+    between = [g for _, g in goals if _pulse(-0.5) < g < _pulse(0.4)]
+    print(f"proximal_1 0.4 -> -0.5 rad: {duration_s * 1e3:.0f} ms, {len(between)} goals between")
+    assert len(between) >= 3  # the goal walked there
+    assert duration_s >= 0.15  # 0.9 rad at 4.82 rad/s is 0.187 s
 
 
 def test_loop_rate(rig):
