@@ -23,6 +23,9 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from rollerctl.messages import Twist
+from rollerctl.transport import MessagePublisher, sender_of
+
 ROOT = Path(__file__).resolve().parent.parent
 DEPLOY = ROOT / "deploy"
 ZENOH_CONFIGS = sorted((DEPLOY / "zenoh").glob("*.json5"))
@@ -231,6 +234,137 @@ def test_lan_access_control_refuses_unauthorised_commands(tmp_path, link):
         assert twists_at_controller.count(b"operator") >= 20
         assert joints_at_bridge.count(b"guest") == 0
         assert twists_at_controller.count(b"guest") == 0
+    finally:
+        for session in reversed(sessions):
+            session.close()
+
+
+P = "rollerctl/hand0"
+#: What each role of hub-lan.json5 may put and which liveliness tokens it may hold.
+ROLES: dict[str, tuple[set[str], set[str]]] = {
+    "guest": (set(), set()),  # any authenticated user: an observer
+    "operator": ({"cmd/twist", "cmd/mode"}, set()),
+    "controller": ({"cmd/joints", "state/object", "status/controller"}, {"controller"}),
+    "bridge": ({"state/joints", "status/bridge"}, {"bridge"}),
+    "sim": ({"state/joints", "sim/object", "status/sim"}, {"sim"}),
+}
+PUT_KEYS = (
+    "cmd/twist",
+    "cmd/mode",
+    "cmd/joints",
+    "state/joints",
+    "state/object",
+    "sim/object",
+    "state/object_measured",
+    "status/controller",
+    "status/bridge",
+    "status/sim",
+    "status/guest",
+)
+TOKENS = ("controller", "bridge", "sim", "operator", "guest")
+
+
+class _Tokens:
+    """Liveliness events seen by a subscriber: the set of tokens up now."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.up: set[str] = set()
+        self.ever: set[str] = set()
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        with self.lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.up.add(key)
+                self.ever.add(key)
+            else:
+                self.up.discard(key)
+
+
+def test_lan_access_control_gives_each_role_exactly_its_keys_and_tokens(tmp_path):
+    """hub-lan.json5 on loopback: every role against every key and token it may, may not use.
+
+    Roles are the usrpwd users of the shipped rules, each a client of the hub (as the
+    robot's processes are, through local-lan.json5): observer (any user), operator,
+    controller, bridge, sim. Each puts on every protocol key and declares every component's
+    token; a witness (an observer) sees exactly the allowed ones; every role receives an
+    allowed put and sees an allowed token (it may subscribe, keys and liveliness).
+    """
+    users = {role: f"rollerctl-{role}" for role in ROLES}
+    users["witness"] = "rollerctl-witness"
+    credentials = tmp_path / "zenoh-credentials.txt"
+    credentials.write_text("".join(f"{u}:pw-{r}\n" for r, u in users.items()))
+    local = f"tcp/127.0.0.1:{_free_port()}"
+    hub_config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / "hub-lan.json5"))
+    hub_config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials)))
+    hub_config.insert_json5("listen/endpoints", json.dumps([local]))
+    sessions: list[zenoh.Session] = []
+    try:
+        sessions.append(zenoh.open(hub_config))
+        clients = {
+            role: _session("local-lan.json5", local, user, f"pw-{role}")
+            for role, user in users.items()
+        }
+        sessions += clients.values()
+        witness = clients["witness"]
+        samples, tokens = _Collector(), _Tokens()
+        witness.declare_subscriber(f"{P}/**", samples)
+        witness.liveliness().declare_subscriber(f"{P}/alive/*", tokens, history=True)
+        received = {role: _Collector() for role in ROLES}
+        seen_tokens = {role: _Tokens() for role in ROLES}
+        for role, session in clients.items():
+            if role in ROLES:
+                session.declare_subscriber(f"{P}/state/**", received[role])
+                session.liveliness().declare_subscriber(
+                    f"{P}/alive/*", seen_tokens[role], history=True
+                )
+        held = [
+            clients[role].liveliness().declare_token(f"{P}/alive/{component}")
+            for role in ROLES
+            for component in TOKENS
+        ]
+        allowed = {(role, key) for role, (keys, _) in ROLES.items() for key in keys}
+
+        def put_all() -> None:
+            for role in ROLES:
+                for key in PUT_KEYS:
+                    clients[role].put(f"{P}/{key}", f"{role}|{key}".encode())
+
+        deadline = time.monotonic() + 10.0
+        while not all(samples.count(f"{r}|{k}".encode()) for r, k in allowed):
+            assert time.monotonic() < deadline, "allowed puts never reached the witness"
+            put_all()
+            time.sleep(0.05)
+        put_all()
+        time.sleep(0.5)
+        for role in ROLES:
+            for key in PUT_KEYS:
+                n = samples.count(f"{role}|{key}".encode())
+                if (role, key) in allowed:
+                    assert n > 0, f"{role} may put {key}"
+                else:
+                    assert n == 0, f"{role} put {key} though it may not"
+        with tokens.lock:
+            ever = set(tokens.ever)
+        expected = {f"{P}/alive/{c}" for _, (_, comps) in ROLES.items() for c in comps}
+        assert ever == expected, f"tokens seen {sorted(ever)}, allowed {sorted(expected)}"
+        for role in ROLES:  # every role may subscribe: keys and liveliness
+            assert received[role].count(b"bridge|state/joints") > 0, f"{role} cannot subscribe"
+            with seen_tokens[role].lock:
+                assert f"{P}/alive/sim" in seen_tokens[role].up, f"{role} sees no tokens"
+        # the owner of cmd/joints is identified through the hub (source info is routed)
+        senders: list[str] = []
+        witness.declare_subscriber(
+            f"{P}/cmd/joints", lambda sample: senders.append(sender_of(sample))
+        )
+        MessagePublisher(clients["controller"], f"{P}/cmd/joints").put(Twist.zero())
+        deadline = time.monotonic() + 5.0
+        while not senders and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert senders == [str(clients["controller"].info.zid())]
+        for token in held:
+            token.undeclare()
     finally:
         for session in reversed(sessions):
             session.close()
