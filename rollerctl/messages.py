@@ -33,6 +33,11 @@ Unknown extra fields are ignored (forward compatibility); missing required field
 types, wrong lengths, NaN/Inf, absurd magnitudes, unknown modes and joints are rejected.
 Joint messages may carry any subset of :data:`rollerctl.params.JOINT_NAMES`, in any order,
 without duplicates; ``name``, ``position``, ``velocity`` and ``effort`` have equal lengths.
+(Whoever acts on one decides whether a subset is enough: the sim and the bridge execute only
+complete commands, :mod:`rollerctl.command_gate`.) Parsing never raises anything but
+:class:`ValidationError`: nesting too deep is ``too_deep``, any other exception of a parser
+``decode_error``. :class:`StampWindow` is the receive-side stamp check (``stale``,
+``future``) that :class:`rollerctl.transport.Node` applies to ``cmd/twist``.
 """
 
 from __future__ import annotations
@@ -217,7 +222,8 @@ class JointCommand(_Joints, kw_only=True):
     """Joint targets from the controller to the bridge/sim (``cmd/joints``).
 
     Proximal joints: position target [rad] (effort = current/force limit); pivots: position
-    [rad]; rollers: velocity [rad/s]. A subset of the joints is allowed.
+    [rad]; rollers: velocity [rad/s]. A subset decodes; the sim and the bridge execute only
+    a complete command (:mod:`rollerctl.command_gate`).
     """
 
 
