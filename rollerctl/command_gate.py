@@ -81,9 +81,13 @@ class CommandGate:
 
     def on_owner_token(self, sample: zenoh.Sample) -> None:
         """Liveliness callback for ``{p}/alive/controller``: a DELETE releases the owner."""
+        self.token_changed(sample.kind == zenoh.SampleKind.PUT)
+
+    def token_changed(self, up: bool) -> None:
+        """The ``alive/controller`` token appeared (``up``) or went (the owner is released)."""
         with self._lock:
-            self._token_up = sample.kind == zenoh.SampleKind.PUT
-            if not self._token_up and self.owner:
+            self._token_up = up
+            if not up and self.owner:
                 self._change_owner("", f"its {OWNER_COMPONENT} token went")
 
     def _change_owner(self, sender: str, why: str) -> None:

@@ -133,6 +133,9 @@ def test_foreign_joint_commands_are_refused_while_the_controller_owns_the_hand(h
     assert moved_mm < 2.0
     assert counters.get("rejected_foreign", 0) >= 0.9 * sent
     assert counters.get("owner_changes") == 1  # the controller, and nobody else
+    log = (hand.procs.out / "sim.log").read_text()
+    assert log.count("owner of cmd/joints") == 1  # the controller's first command
+    assert 1 <= log.count("(foreign:") <= 3  # rate-limited: ~one line per second
 
 
 def test_a_second_controller_refuses_to_start(hand):
@@ -223,6 +226,7 @@ def test_empty_and_partial_commands_after_a_kill_do_not_keep_the_rollers_turning
     assert spin < 0.05
     assert 0.05 < hand.truth.get().position[2] < 0.15  # still in the hand
     assert counters.get("rejected_incomplete", 0) >= 2 * sent * 0.9
+    assert "(its controller token went)" in (hand.procs.out / "sim.log").read_text()
 
 
 def test_a_forged_crush_command_from_the_owner_leaves_the_ball_in_the_hand(tmp_path):
