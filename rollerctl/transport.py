@@ -383,18 +383,19 @@ class Latest(Generic[M]):
             return
         key, msg = decoded
         now = time.monotonic()
-        if self.check is not None and self._refused(msg, sample, now, key):
+        if self.check is not None and self._refused(self.check, msg, sample, now, key):
             return
         with self._lock:
             self._msg, self._time_s, self._key = msg, now, key
             self.received += 1
             self._new.notify_all()
 
-    def _refused(self, msg: M, sample: zenoh.Sample, now_s: float, key: str) -> bool:
+    def _refused(
+        self, check: Check[M], msg: M, sample: zenoh.Sample, now_s: float, key: str
+    ) -> bool:
         """Apply ``check``; a refusal (or a check that raises) is counted under its reason."""
-        assert self.check is not None
         try:
-            verdict = self.check(msg, sender_of(sample), now_s)
+            verdict = check(msg, sender_of(sample), now_s)
         except Exception as error:
             verdict = ("check_error", repr(error)[:200])
         if verdict is None:

@@ -421,6 +421,8 @@ class Scene:
                 if not lim.continuous:
                     goals[name] = _clip(value, lim.lower_rad, lim.upper_rad)
         self.slew.command(goals)
+        self.slew.advance(self.timestep_s)  # the first step's worth now: a small move is done
+        self._position.update(self.slew.target_rad)
         for name, value in targets.velocity_rad_s.items():
             if name in self._velocity and math.isfinite(value):
                 vmax = limits_of(name).velocity_rad_s

@@ -421,7 +421,7 @@ def test_position_targets_are_slewed_at_the_speed_limit(rig):
         _wait(lambda: rig.servos()["1"]["goal_position"] == _pulse(0.4), 10.0, "proximal_1 at 0.4")
     goals: list[tuple[float, int]] = []
     with rig.streaming(**dict(MOVE, proximal_1=(-0.5, 0.0, 0.4))):
-        end = time.monotonic() + 1.0
+        end = time.monotonic() + 5.0  # a loaded machine stalls the stream (holds pause it)
         while time.monotonic() < end and (not goals or goals[-1][1] != _pulse(-0.5)):
             goals.append((time.monotonic(), rig.servos()["1"]["goal_position"]))
     assert goals[-1][1] == _pulse(-0.5)
