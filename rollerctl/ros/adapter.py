@@ -37,7 +37,7 @@ from rollerctl import messages as m
 from rollerctl.exceptions import RollerctlError, ValidationError
 from rollerctl.ros import mapping, types
 from rollerctl.ros import rmw_zenoh as rz
-from rollerctl.ros.graph import RosNode, RosPublisher
+from rollerctl.ros.graph import RosCallback, RosNode, RosPublisher
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import (
     Keys,
@@ -104,8 +104,6 @@ class Adapter:
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
         self._outputs: list[tuple[mapping.Route, tuple[RosPublisher, ...]]] = []
-        self._twist: MessagePublisher | None = None
-        self._mode: MessagePublisher | None = None
 
     def _count(self, name: str) -> None:
         with self._lock:
@@ -128,10 +126,11 @@ class Adapter:
             )
             self._outputs.append((route, pubs))
             node.subscribe(f"{self.keys.prefix}/{route.key}", self._forwarder(route, pubs))
-        self._twist = node.publisher(self.keys.cmd_twist)
-        self._mode = node.publisher(self.keys.cmd_mode)
-        ros.subscription("cmd_twist", types.TWIST_STAMPED, self._on_twist)
-        ros.subscription("cmd_mode", types.STRING, self._on_mode)
+        for topic, type_name, convert, key in (
+            ("cmd_twist", types.TWIST_STAMPED, mapping.twist_from_ros, self.keys.cmd_twist),
+            ("cmd_mode", types.STRING, mapping.mode_from_ros, self.keys.cmd_mode),
+        ):
+            ros.subscription(topic, type_name, self._inbound(convert, node.publisher(key), topic))
 
     def _forwarder(self, route: mapping.Route, pubs: tuple[RosPublisher, ...]):
         """Zenoh callback: project JSON -> validated message -> ROS messages -> CDR."""
@@ -154,25 +153,19 @@ class Adapter:
 
         return forward
 
-    def _on_twist(self, msg: Any, attachment: rz.Attachment | None) -> None:
-        try:
-            twist = mapping.twist_from_ros(msg)
-        except ValidationError as error:
-            self.rejects.reject_error(error, "cmd_twist")
-            return
-        if self._twist is not None:
-            self._twist.put(twist)
-            self._count("from_ros_cmd_twist")
+    def _inbound(self, convert: Any, project: MessagePublisher, topic: str) -> RosCallback:
+        """ROS callback: ROS message -> validated project message -> ``project`` (or a reject)."""
 
-    def _on_mode(self, msg: Any, attachment: rz.Attachment | None) -> None:
-        try:
-            mode = mapping.mode_from_ros(msg)
-        except ValidationError as error:
-            self.rejects.reject_error(error, "cmd_mode")
-            return
-        if self._mode is not None:
-            self._mode.put(mode)
-            self._count("from_ros_cmd_mode")
+        def forward(msg: Any, attachment: rz.Attachment | None) -> None:
+            try:
+                converted = convert(msg)
+            except ValidationError as error:
+                self.rejects.reject_error(error, topic)
+                return
+            project.put(converted)
+            self._count(f"from_ros_{topic}")
+
+        return forward
 
 
 def _config(args: argparse.Namespace) -> zenoh.Config:

@@ -76,8 +76,11 @@ def stamp_of(seconds: float) -> Any:
     """``builtin_interfaces/Time`` of a UNIX time [s] (negative or non-finite -> 0)."""
     if not math.isfinite(seconds) or seconds < 0.0:
         return Time(sec=0, nanosec=0)
-    ns = round(seconds * 1e9)
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    sec = math.floor(seconds)
+    nanosec = round((seconds - sec) * 1e9)  # split first: 1e9 * 1.7e9 s would round to 256 ns
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def seconds_of(stamp: Any) -> float:
