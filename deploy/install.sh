@@ -63,7 +63,7 @@ mkdir -p "$OPT/src"
 if [[ $STAGED -eq 0 ]]; then
   python3 -m venv "$OPT/venv"
   "$OPT/venv/bin/pip" install --upgrade pip >/dev/null
-  "$OPT/venv/bin/pip" install "$OPT/src"
+  "$OPT/venv/bin/pip" install "$OPT/src[ros]"  # ros: rollerctl ros / record (docs/ros2.md)
 fi
 
 say "configuration in $ETC"
