@@ -15,6 +15,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "mode": ("rollerctl.commands.mode", "switch the manipulation configuration (Table II)"),
     "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
     "ros": ("rollerctl.ros.adapter", "the hand as a ROS 2 node (rmw_zenoh conventions)"),
+    "record": ("rollerctl.ros.record", "record every key of a running system to MCAP"),
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
 }
