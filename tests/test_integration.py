@@ -248,3 +248,19 @@ def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> No
     assert fig5["net_rx_rad"] == pytest.approx(fig5["predicted_rx_rad"], rel=0.4)
     for name in ("twist_tracking.png", "contact_sheet.png"):
         assert (out / name).stat().st_size > 10_000
+    _assert_recording_reads_back(out / "run.mcap")
+
+
+def _assert_recording_reads_back(path: Path) -> None:
+    """The demo's MCAP recording: finished, ROS 2 profile, joint states and object poses."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+    assert summary is not None and summary.statistics is not None
+    counts = {
+        summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()
+    }
+    assert counts["/joint_states"] > 1000 and counts["/rollerctl/object_pose"] > 100

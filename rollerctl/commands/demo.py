@@ -13,6 +13,7 @@ was lost, 2 if the processes did not come up.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import signal
@@ -200,6 +201,7 @@ class Processes:
         extra: list[str] | None = None,
         mode: str = "VVV",
         prefix: str = "rollerctl/demo",
+        record: bool = False,
     ) -> None:
         self.port = port
         self.out = out
@@ -211,6 +213,11 @@ class Processes:
             "sim": [*py, "sim", "--listen", endpoint, "--speed", str(speed), *common],
             "controller": [*py, "controller", "--connect", endpoint, *common, *(extra or [])],
         }
+        if record:  # every key as ROS 2 messages (docs/ros2.md); SIGTERM finishes the file
+            self.commands["record"] = [
+                *py, "record", "--out", str(out / "run.mcap"), "--connect", endpoint,
+                "--prefix", prefix,
+            ]  # fmt: skip
 
     def __enter__(self) -> Processes:
         self.out.mkdir(parents=True, exist_ok=True)
@@ -247,7 +254,7 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
     keys = Keys(args.prefix)
     extra = ["--rate", str(args.rate)]
     snapshots: dict[str, tuple[dict[str, float], ObjectState]] = {}
-    with Processes(port, out, args.speed, extra, prefix=args.prefix) as procs:
+    with Processes(port, out, args.speed, extra, prefix=args.prefix, record=args.record) as procs:
         config = make_config(connect=[f"tcp/127.0.0.1:{port}"])
         with open_session(config) as session:
             _progress(f"sim and controller starting on tcp/127.0.0.1:{port} ...")
@@ -387,6 +394,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=500.0, help="controller rate [Hz]")
     p.add_argument("--transition-s", type=float, default=2.5, help="time for a mode change [s]")
     p.add_argument("--startup-timeout", type=float, default=60.0, help="[s]")
+    p.add_argument(
+        "--record",
+        action=argparse.BooleanOptionalAction,
+        default=importlib.util.find_spec("mcap") is not None,
+        help="record the run to OUT/run.mcap with `rollerctl record` (default: if installed)",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
@@ -414,6 +427,8 @@ def main(argv: list[str] | None = None) -> int:
             f"centre back within {fig5['centre_return_mm']:.1f} mm"
         )
         (out / "fig5.json").write_text(json.dumps(fig5, indent=1))
+    if args.record:
+        print(f"wrote {out / 'run.mcap'} (every key as ROS 2 messages; docs/ros2.md)")
     lost = [r.label for r in results if not r.held]
     if lost:
         print(f"grasp LOST during: {', '.join(lost)}")
