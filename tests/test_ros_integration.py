@@ -332,3 +332,14 @@ def test_diagnostics_carry_every_component(system: RosSystem) -> None:
             names.add(entry.name)
             assert entry.level in (0, 1, 2)
     assert {"sim", "controller", "ros"} <= names
+
+
+def test_sigterm_withdraws_the_node_from_the_graph(system: RosSystem) -> None:
+    """Last test of the module: SIGTERM -> exit 0 within 2 s, every @ros2_lv token gone."""
+    assert system.ros_status() is not None and system.ros_status().state == "ok"
+    system.ros.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    system.ros.wait(timeout=5.0)
+    assert system.ros.returncode == 0 and time.monotonic() - t0 < 2.0
+    time.sleep(0.3)
+    assert [t for t in system.tokens() if t["node"] == "roller_grasper"] == []

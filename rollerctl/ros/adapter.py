@@ -53,6 +53,7 @@ COMPONENT = "ros"
 DEFAULT_NAMESPACE = "/rollerctl"
 DEFAULT_NODE = "roller_grasper"
 LOOP_PERIOD_S = 0.05  # [s] main loop: systemd watchdog kicks
+STALE_JOINTS_S = 1.0  # [s] no state/joints for this long: status degraded
 TOPIC_QOS = {"/tf": rz.TF_QOS}  # every other output: reliable, volatile, depth 10
 
 log = logging.getLogger("rollerctl.ros")
@@ -103,11 +104,19 @@ class Adapter:
         self.rejects = m.RejectCounter(logging.getLogger("rollerctl.ros.rejects"))
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
+        self._last_joints_s = -float("inf")  # [s, monotonic] last state/joints forwarded
         self._outputs: list[tuple[mapping.Route, tuple[RosPublisher, ...]]] = []
 
     def _count(self, name: str) -> None:
         with self._lock:
             self._counts[name] = self._counts.get(name, 0) + 1
+
+    def health(self) -> tuple[str, str]:
+        """``("ok", "")``, or ``("degraded", why)`` when no joint state came recently."""
+        age_s = time.monotonic() - self._last_joints_s
+        if age_s > STALE_JOINTS_S:
+            return "degraded", f"no {self.keys.state_joints} for {min(age_s, 1e6):.1f} s"
+        return "ok", ""
 
     def counts(self) -> dict[str, int]:
         """Forwarded messages per direction and topic (``to_ros_...``, ``from_ros_...``)."""
@@ -150,6 +159,9 @@ class Adapter:
                     self._count(f"to_ros{pub.endpoint.topic.replace('/', '_')}")
             except Exception as error:  # a failed encode must not kill the Zenoh thread
                 self.rejects.reject("encode_failed", repr(error), key)
+                return
+            if route.key == "state/joints":
+                self._last_joints_s = time.monotonic()
 
         return forward
 
@@ -200,8 +212,10 @@ def main(argv: list[str] | None = None) -> int:
     def status() -> m.Status:
         counters: dict[str, float] = dict(adapter.counts())
         counters.update({f"rejected_{r}": n for r, n in adapter.rejects.counts().items()})
+        state, why = adapter.health()
         detail = f"node {args.namespace.rstrip('/')}/{args.node}, domain {domain_id}"
-        return m.Status(component=COMPONENT, state="ok", detail=detail, counters=counters)
+        detail = f"{detail}; {why}" if why else detail
+        return m.Status(component=COMPONENT, state=state, detail=detail, counters=counters)
 
     with Node(COMPONENT, config, keys.prefix, status_provider=status) as node:
         if node.session is None:
