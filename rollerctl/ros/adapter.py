@@ -31,6 +31,7 @@ import threading
 import time
 from typing import Any
 
+import msgspec
 import zenoh
 
 from rollerctl import messages as m
@@ -149,7 +150,7 @@ class Adapter:
                 return
             key = str(sample.key_expr)
             try:
-                msg = m.decode(route.msg_type, sample.payload.to_bytes())
+                msg: msgspec.Struct = m.decode(route.msg_type, sample.payload.to_bytes())
             except ValidationError as error:
                 self.rejects.reject_error(error, key)
                 return

@@ -164,7 +164,9 @@ class RosNode:
         self._entity_ids = itertools.count(1)
         self._lock = threading.Lock()
         self._endpoints: list[RosPublisher | RosSubscription] = []
-        self._token = session.liveliness().declare_token(self.token_key)
+        self._token: zenoh.LivelinessToken | None = session.liveliness().declare_token(
+            self.token_key
+        )
 
     def _endpoint(
         self, kind: str, topic: str, type_name: str, qos: rz.QoS

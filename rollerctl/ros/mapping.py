@@ -31,6 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from rollerctl import messages as m
@@ -127,7 +128,7 @@ class Route:
     """One project key (relative to the prefix; ``*`` matches one chunk) and its topics."""
 
     key: str
-    msg_type: type
+    msg_type: type[msgspec.Struct]
     topics: tuple[tuple[str, str], ...]  # (topic name, ROS type name), one per message
     to_ros: Callable[[Any], tuple[Any, ...]]
 

@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 from typing import IO, Any
 
+import msgspec
 import zenoh
 
 from rollerctl import messages as m
@@ -136,7 +137,7 @@ def _write_sample(
         recorder.write(mapping.fallback_topic(suffix), types.STRING, text, t_ns)
         return
     try:
-        msg = m.decode(route.msg_type, payload)
+        msg: msgspec.Struct = m.decode(route.msg_type, payload)
     except ValidationError as error:
         rejects.reject_error(error, key)
         return
