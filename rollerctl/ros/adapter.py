@@ -106,7 +106,6 @@ class Adapter:
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
         self._last_joints_s = -float("inf")  # [s, monotonic] last state/joints forwarded
-        self._outputs: list[tuple[mapping.Route, tuple[RosPublisher, ...]]] = []
 
     def _count(self, name: str) -> None:
         with self._lock:
@@ -134,7 +133,6 @@ class Adapter:
                 ros.publisher(topic, type_name, TOPIC_QOS.get(topic, rz.SENSOR_QOS))
                 for topic, type_name in route.topics
             )
-            self._outputs.append((route, pubs))
             node.subscribe(f"{self.keys.prefix}/{route.key}", self._forwarder(route, pubs))
         for topic, type_name, convert, key in (
             ("cmd_twist", types.TWIST_STAMPED, mapping.twist_from_ros, self.keys.cmd_twist),
