@@ -302,3 +302,31 @@ def test_routes_cover_the_protocol_keys():
         assert mapping.route_for(suffix) is not None, suffix
     assert mapping.route_for("status/a/b") is None
     assert mapping.fallback_topic("view/3d-scene") == "view/_3d_scene"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--namespace", "rollerctl"],
+        ["--node", "roller-grasper"],
+        ["--domain-id", "300"],
+        ["--ros-router", "tcp/192.168.1.2:7447"],
+        ["--connect", "tcp/10.0.0.1:7447", "--no-ros-router"],
+    ],
+)
+def test_ros_refuses_bad_arguments_before_opening_a_session(argv, capsys):
+    """Bad names, domain ids and non-loopback endpoints: exit 2 with the reason, no session."""
+    from rollerctl.ros import adapter
+
+    assert adapter.main(argv) == 2
+    assert "rollerctl ros: error:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["--duration", "0"], ["--connect", "tcp/10.0.0.1:1"]])
+def test_record_refuses_bad_arguments(argv, tmp_path, capsys):
+    """A non-positive duration or a non-loopback endpoint: exit 2, no file written."""
+    from rollerctl.ros import record
+
+    out = tmp_path / "x.mcap"
+    assert record.main(["--out", str(out), *argv]) == 2
+    assert "rollerctl record: error:" in capsys.readouterr().err and not out.exists()
