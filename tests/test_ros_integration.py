@@ -25,7 +25,7 @@ import zenoh
 import zenoh.ext
 from rosbags.typesys import Stores, get_typestore
 
-from rollerctl.demo import Processes, angular_rate, free_port
+from rollerctl.commands.demo import Processes, angular_rate, free_port
 from rollerctl.messages import ObjectState, Status, decode
 from rollerctl.params import JOINT_NAMES
 from rollerctl.transport import Keys, LatestByKey, make_config, subscribe_latest, wait_alive

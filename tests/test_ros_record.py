@@ -19,7 +19,7 @@ import zenoh
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from rollerctl.demo import Processes, free_port
+from rollerctl.commands.demo import Processes, free_port
 from rollerctl.messages import ObjectState
 from rollerctl.transport import Keys, MessagePublisher, make_config, wait_alive
 
