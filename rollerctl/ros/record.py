@@ -11,7 +11,8 @@ Subscribes ``{prefix}/**`` and writes each sample as the ROS 2 message(s) of
 does not name goes to its own topic as ``std_msgs/String`` (the JSON text). The URDF is
 written once on ``/robot_description``. Foxglove opens the file; so does ``ros2 bag info``
 / ``ros2 bag play`` with the MCAP storage plugin. Written with ``mcap`` (zstd chunks),
-messages encoded with rosbags; log time is the time of receipt.
+messages encoded with rosbags; log time is when the writer takes the sample from Zenoh's
+channel (polled every 5 ms), publish time the same; the message headers carry the stamps.
 
 A progress line (seconds, messages, topics, size) is refreshed every second on stderr. The
 recording stops after ``--duration`` or on Ctrl-C / SIGTERM, and the file is always
@@ -23,7 +24,6 @@ Exit codes: 0 recorded, 1 nothing received, 2 invalid arguments.
 from __future__ import annotations
 
 import argparse
-import queue
 import signal
 import sys
 import threading
@@ -55,7 +55,8 @@ except ImportError as error:  # pragma: no cover - the ros extra installs it
     ) from error
 
 PROGRESS_PERIOD_S = 1.0  # [s]
-QUEUE_TIMEOUT_S = 0.1  # [s] the writer loop's longest wait for a sample
+POLL_PERIOD_S = 0.005  # [s] the writer loop empties the channel this often
+CHANNEL_CAPACITY = 100_000  # samples queued by Zenoh for the writer (minutes of backlog)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -201,32 +202,31 @@ def _record(
     """Write the URDF, then every sample of ``{prefix}/**`` until the duration or ``stop``."""
     urdf = types.TYPES[types.STRING](data=generate_urdf())
     recorder.write("/robot_description", types.STRING, urdf, time.time_ns())
-    samples: queue.Queue[tuple[str, bytes, int]] = queue.Queue()
     rejects = m.RejectCounter()
-
-    def on_sample(sample: zenoh.Sample) -> None:  # the Zenoh thread only queues
-        if sample.kind == zenoh.SampleKind.PUT:
-            samples.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
-
-    subscriber = session.declare_subscriber(f"{keys.prefix}/**", on_sample)
+    # a channel, not a callback: the Zenoh thread queues without taking the GIL per sample
+    subscriber = session.declare_subscriber(
+        f"{keys.prefix}/**", zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
+    )
     start = time.monotonic()
     end = start + args.duration if args.duration is not None else float("inf")
     next_progress = start
+
+    def drain() -> None:
+        while (sample := subscriber.try_recv()) is not None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                payload, now_ns = sample.payload.to_bytes(), time.time_ns()
+                _write_sample(recorder, keys, str(sample.key_expr), payload, now_ns, rejects)
+
     try:
         while not stop.is_set() and time.monotonic() < end:
-            try:
-                key, payload, t_ns = samples.get(timeout=QUEUE_TIMEOUT_S)
-            except queue.Empty:
-                pass
-            else:
-                _write_sample(recorder, keys, key, payload, t_ns, rejects)
+            drain()
             if time.monotonic() >= next_progress:
                 _progress(args.out, start, recorder)
                 next_progress += PROGRESS_PERIOD_S
+            stop.wait(POLL_PERIOD_S)
+        drain()  # what arrived before the stop
     finally:
         subscriber.undeclare()
-    while not samples.empty():  # what arrived before the undeclare
-        _write_sample(recorder, keys, *samples.get_nowait(), rejects)
     _progress(args.out, start, recorder, final=True)
     return rejects
 
