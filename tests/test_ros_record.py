@@ -109,6 +109,11 @@ def test_a_recorded_run_reads_back_with_counts_and_the_published_poses(
         assert counts[topic] >= 2, topic
     assert counts["/rollerctl/object_twist"] == counts["/tf"] == counts["/rollerctl/object_pose"]
     assert counts["/robot_description"] == 1
+    with open(out, "rb") as f:
+        channels = make_reader(f).get_summary().channels.values()
+    qos = {c.topic: c.metadata["offered_qos_profiles"] for c in channels}
+    assert "durability: 1" in qos["/robot_description"]  # transient local, for late joiners
+    assert "depth: 100" in qos["/tf"] and "durability: 2" in qos["/joint_states"]
     assert counts["/rollerctl/object_measured/pose"] == 20
     for obj, msg in zip(published, decoded["/rollerctl/object_measured/pose"], strict=True):
         assert msg.header.frame_id == "palm"

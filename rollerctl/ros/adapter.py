@@ -55,7 +55,6 @@ DEFAULT_NAMESPACE = "/rollerctl"
 DEFAULT_NODE = "roller_grasper"
 LOOP_PERIOD_S = 0.05  # [s] main loop: systemd watchdog kicks
 STALE_JOINTS_S = 1.0  # [s] no state/joints for this long: status degraded
-TOPIC_QOS = {"/tf": rz.TF_QOS}  # every other output: reliable, volatile, depth 10
 
 log = logging.getLogger("rollerctl.ros")
 
@@ -106,6 +105,7 @@ class Adapter:
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
         self._last_joints_s = -float("inf")  # [s, monotonic] last state/joints forwarded
+        self.stopping = threading.Event()  # set before the ROS endpoints are undeclared
 
     def _count(self, name: str) -> None:
         with self._lock:
@@ -125,12 +125,13 @@ class Adapter:
 
     def start(self, node: Node, ros: RosNode) -> None:
         """Declare the ROS endpoints and the project subscribers and publishers."""
-        ros.publisher("/robot_description", types.STRING, rz.LATCHED_QOS).put(
+        description = mapping.ROBOT_DESCRIPTION
+        ros.publisher(description, types.STRING, mapping.qos_of(description)).put(
             types.TYPES[types.STRING](data=self.urdf)
         )
         for route in mapping.ADAPTER_OUTPUTS:
             pubs = tuple(
-                ros.publisher(topic, type_name, TOPIC_QOS.get(topic, rz.SENSOR_QOS))
+                ros.publisher(topic, type_name, mapping.qos_of(topic))
                 for topic, type_name in route.topics
             )
             node.subscribe(f"{self.keys.prefix}/{route.key}", self._forwarder(route, pubs))
@@ -144,7 +145,7 @@ class Adapter:
         """Zenoh callback: project JSON -> validated message -> ROS messages -> CDR."""
 
         def forward(sample: zenoh.Sample) -> None:
-            if sample.kind != zenoh.SampleKind.PUT:
+            if sample.kind != zenoh.SampleKind.PUT or self.stopping.is_set():
                 return
             key = str(sample.key_expr)
             try:
@@ -234,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
                 notifier.kick(time.monotonic())
             notifier.stopping()
         finally:
+            adapter.stopping.set()
             ros.close()
     return 0
 

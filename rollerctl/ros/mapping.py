@@ -36,11 +36,22 @@ import numpy as np
 
 from rollerctl import messages as m
 from rollerctl.exceptions import ValidationError
+from rollerctl.ros import rmw_zenoh as rz
 from rollerctl.ros import types as t
 
 PALM_FRAME = "palm"  # the URDF's root link: the palm frame G
 OBJECT_FRAME = "object"
 DIAGNOSTIC_LEVELS = {"ok": 0, "degraded": 1, "fault": 2}  # DiagnosticStatus OK / WARN / ERROR
+ROBOT_DESCRIPTION = "/robot_description"
+_TOPIC_QOS = {"/tf": rz.TF_QOS, ROBOT_DESCRIPTION: rz.LATCHED_QOS}
+
+
+def qos_of(topic: str) -> rz.QoS:
+    """The QoS a topic is offered with (reliable, volatile, depth 10 unless listed).
+
+    ``/tf``: depth 100; ``/robot_description``: transient local, depth 1.
+    """
+    return _TOPIC_QOS.get(topic, rz.SENSOR_QOS)
 
 
 def _vector3(values: list[float]) -> Any:

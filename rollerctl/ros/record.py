@@ -49,12 +49,22 @@ from rollerctl.urdf import generate as generate_urdf
 
 try:
     from mcap.writer import CompressionType, Writer
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+    from rosbags.rosbag2.metadata import dump_qos_v8
 except ImportError as error:  # pragma: no cover - the ros extra installs it
     raise MissingOptionalDependency(
         "rollerctl record needs mcap: pip install 'rollerctl[ros]'"
     ) from error
 
 PROGRESS_PERIOD_S = 1.0  # [s]
+DEFAULT_TIME = QosTime(sec=0, nsec=0)  # rmw's "default" deadline, lifespan, lease
 POLL_PERIOD_S = 0.005  # [s] the writer loop empties the channel this often
 CHANNEL_CAPACITY = 100_000  # samples queued by Zenoh for the writer (minutes of backlog)
 
@@ -73,6 +83,26 @@ def build_parser() -> argparse.ArgumentParser:
         "--namespace", default="/rollerctl", help="ROS namespace of relative topics"
     )
     return add_zenoh_arguments(parser)
+
+
+def offered_qos_profiles(qos: rz.QoS) -> str:
+    """A channel's ``offered_qos_profiles`` (required by the MCAP ``ros2`` profile).
+
+    The YAML list that ``ros2 bag`` writes, numeric enums (rosbag2 metadata version 8),
+    dumped by rosbags.
+    """
+    profile = Qos(
+        history=QosHistory(qos.history),
+        depth=qos.depth,
+        reliability=QosReliability(qos.reliability),
+        durability=QosDurability(qos.durability),
+        deadline=DEFAULT_TIME,
+        lifespan=DEFAULT_TIME,
+        liveliness=QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=DEFAULT_TIME,
+        avoid_ros_namespace_conventions=False,
+    )
+    return str(dump_qos_v8([profile]))
 
 
 class McapRecorder:
@@ -103,7 +133,8 @@ class McapRecorder:
                     name=type_name, encoding="ros2msg", data=types.msgdef(type_name).encode()
                 )
                 self._schemas[type_name] = schema
-            channel = self._writer.register_channel(topic, "cdr", schema)
+            metadata = {"offered_qos_profiles": offered_qos_profiles(mapping.qos_of(topic))}
+            channel = self._writer.register_channel(topic, "cdr", schema, metadata)
             entry = self._channels[topic] = (channel, type_name)
         elif entry[1] != type_name:
             raise ValueError(f"topic {topic} is {entry[1]}, not {type_name}")
@@ -201,7 +232,7 @@ def _record(
 ) -> m.RejectCounter:
     """Write the URDF, then every sample of ``{prefix}/**`` until the duration or ``stop``."""
     urdf = types.TYPES[types.STRING](data=generate_urdf())
-    recorder.write("/robot_description", types.STRING, urdf, time.time_ns())
+    recorder.write(mapping.ROBOT_DESCRIPTION, types.STRING, urdf, time.time_ns())
     rejects = m.RejectCounter()
     # a channel, not a callback: the Zenoh thread queues without taking the GIL per sample
     subscriber = session.declare_subscriber(
