@@ -125,11 +125,15 @@ class RosSystem:
         )  # fmt: skip
         self.project = zenoh.open(make_config(connect=[f"tcp/127.0.0.1:{self.port}"]))
         self.ros_session = zenoh.open(make_config(connect=[f"tcp/127.0.0.1:{router_port}"]))
-        wait_alive(self.project, self.keys, ["sim", "controller", "ros"], timeout_s=60.0)
-        self.truth, self._s1 = subscribe_latest(self.project, self.keys.sim_object, ObjectState)
-        self.status = LatestByKey(Status)
-        self._s2 = self.project.declare_subscriber(self.keys.status_all, self.status)
-        assert self.truth.wait(10.0) is not None, "no sim/object"
+        try:
+            wait_alive(self.project, self.keys, ["sim", "controller", "ros"], timeout_s=60.0)
+            self.truth, self._s1 = subscribe_latest(self.project, self.keys.sim_object, ObjectState)
+            self.status = LatestByKey(Status)
+            self._s2 = self.project.declare_subscriber(self.keys.status_all, self.status)
+            assert self.truth.wait(10.0) is not None, "no sim/object"
+        except BaseException:
+            self.close()  # no processes left behind when the system does not come up
+            raise
         time.sleep(1.0)
 
     def tokens(self) -> list[dict[str, str]]:

@@ -35,7 +35,11 @@ class System:
         self.procs = Processes(self.port, tmp, prefix=self.keys.prefix)
         self.procs.__enter__()
         self.session = zenoh.open(make_config(connect=[f"tcp/127.0.0.1:{self.port}"]))
-        wait_alive(self.session, self.keys, ["sim", "controller"], timeout_s=60.0)
+        try:
+            wait_alive(self.session, self.keys, ["sim", "controller"], timeout_s=60.0)
+        except BaseException:
+            self.close()  # no processes left behind when the system does not come up
+            raise
 
     def recorder(self, out: Path, *extra: str) -> subprocess.Popen:
         """Start `rollerctl record`; return once its progress line shows it subscribed."""
