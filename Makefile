@@ -12,10 +12,10 @@ help:  ## Show this help
 $(BIN)/rollerctl: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip >/dev/null
-	$(BIN)/pip install -e '.[dev,bench]'
+	$(BIN)/pip install -e '.[dev,bench,viz]'
 	@touch $@
 
-install: $(BIN)/rollerctl  ## Create .venv and install rollerctl with dev and bench extras
+install: $(BIN)/rollerctl  ## Create .venv and install rollerctl with the dev, bench and viz extras
 
 demo: install  ## Headless demo: sim + controller + scripted manipulation (writes demo_out/)
 	$(BIN)/rollerctl demo --out $(OUT)

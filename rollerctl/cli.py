@@ -14,6 +14,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "twist": ("rollerctl.commands.twist", "publish a desired object twist for a duration"),
     "mode": ("rollerctl.commands.mode", "switch the manipulation configuration (Table II)"),
     "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
+    "view": ("rollerctl.commands.view", "the hand live in a browser, with a control panel"),
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
 }

@@ -1,0 +1,274 @@
+"""`rollerctl view` in a real browser: sim, controller and view as processes, headless Chromium.
+
+The page is loaded in Debian's ``chromium`` (software WebGL), screenshotted, and the
+screenshot is read back: the hand must be drawn (the palm's dark grey and the links' blue),
+and the drawn estimate of the ball must move on screen as the controller's estimate moves
+under a published twist (direction and length predicted from the camera of
+:mod:`rollerctl.viewer` and the object states on the wire).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+from browser import CHROMIUM, Browser
+
+from rollerctl import viewer
+from rollerctl.demo import Processes, free_port
+from rollerctl.messages import ModeCommand, ObjectState, Status, Twist
+from rollerctl.transport import (
+    Keys,
+    Latest,
+    MessagePublisher,
+    make_config,
+    open_session,
+    subscribe_latest,
+    wait_alive,
+)
+
+pytestmark = pytest.mark.integration
+
+WINDOW_PX = (960, 600)  # width, height of the page (the canvas fills it; small: software GL)
+SCENE_MAX_X_PX = 620  # the control panel floats right of this column
+NOTICE_PX = (320, 160)  # viser's "software WebGL" notice covers this top-left corner
+FOV_RAD = math.radians(75.0)  # viser's default vertical field of view
+
+
+def scene_area(rgb: np.ndarray) -> np.ndarray:
+    """Mask of the pixels that show the 3D scene (not the panel, not the notice)."""
+    area = np.ones(rgb.shape[:2], dtype=bool)
+    area[:, SCENE_MAX_X_PX:] = False
+    area[: NOTICE_PX[1], : NOTICE_PX[0]] = False
+    return area
+
+
+def magenta_mask(rgb: np.ndarray) -> np.ndarray:
+    """Pixels of the estimated ball (see-through magenta over anything) in the scene area."""
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return (r - g > 35.0) & (b - g > 20.0) & (r > 100.0) & scene_area(rgb)
+
+
+def hand_pixels(rgb: np.ndarray) -> tuple[int, int]:
+    """Counts of the palm's bluish grey and of the pivot links' blue in the scene area.
+
+    The grid and the background are neutral grey and white; the palm is (64, 64, 71) and
+    the links (77, 115, 204) in the URDF, lit anywhere from darker to lighter.
+    """
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    area = scene_area(rgb)
+    palm = (b - r >= 6.0) & (b - r <= 30.0) & (np.abs(r - g) < 6.0) & (r < 175.0) & area
+    blue = (b - r > 80.0) & (b > 150.0) & (g < b) & area
+    return int(palm.sum()), int(blue.sum())
+
+
+def top_px(mask: np.ndarray, rows: int = 6) -> np.ndarray:
+    """(x, y) pixel of the top of a sphere's silhouette: mean x of its top rows, top row.
+
+    The fingers hold the ball from the sides and below; its top is never hidden, unlike its
+    centroid, which the rollers in front of it shift as they move.
+    """
+    ys, xs = np.nonzero(mask)
+    top = ys.min()
+    return np.array([xs[ys < top + rows].mean(), float(top)])
+
+
+def projected_shift_px(start_G: np.ndarray, end_G: np.ndarray) -> np.ndarray:
+    """Screen shift (x right, y down) [px] of a point moving from start to end, viser's camera."""
+    eye = np.array(viewer.CAMERA_POSITION_G)
+    forward = np.array(viewer.CAMERA_LOOK_AT_G) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    focal_px = 0.5 * WINDOW_PX[1] / math.tan(0.5 * FOV_RAD)
+
+    def pixel(p: np.ndarray) -> np.ndarray:
+        d = p - eye
+        depth = d @ forward
+        return focal_px * np.array([d @ right, -(d @ up)]) / depth
+
+    return pixel(end_G) - pixel(start_G)
+
+
+def wait_for(
+    condition: Callable[[], object], timeout_s: float, what: str, poll_s: float = 0.2
+) -> object:
+    """Poll ``condition`` until it returns something truthy; fail naming ``what``."""
+    deadline = time.monotonic() + timeout_s
+    while not (value := condition()):
+        assert time.monotonic() < deadline, f"{what} not within {timeout_s:g} s"
+        time.sleep(poll_s)
+    return value
+
+
+@dataclass
+class ViewSystem:
+    """Sim, controller and view processes, a client session and a browser on the page."""
+
+    keys: Keys
+    session: zenoh.Session
+    browser: Browser
+    url: str
+    estimate: Latest[ObjectState]
+    status: Latest[Status]
+    tmp: Path
+
+
+def _wait_http(url: str, timeout_s: float, log: Path) -> None:
+    def up() -> bool:
+        try:
+            with urllib.request.urlopen(url, timeout=1.0) as reply:
+                return reply.status == 200
+        except OSError:
+            return False
+
+    if not wait_for(up, timeout_s, "the page", poll_s=0.1):
+        raise AssertionError(log.read_text())
+
+
+@pytest.fixture(scope="module")
+def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ViewSystem]:
+    if CHROMIUM is None:
+        pytest.skip("no chromium on PATH (Debian: apt-get install chromium; .ci/run does)")
+    tmp = tmp_path_factory.mktemp("view")
+    zenoh_port, http_port, devtools_port = free_port(), free_port(), free_port()
+    keys = Keys(f"test/view{zenoh_port}")
+    endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+    url = f"http://127.0.0.1:{http_port}"
+    view_cmd = [sys.executable, "-m", "rollerctl.cli", "view", "--connect", endpoint]
+    view_cmd += ["--prefix", keys.prefix, "--port", str(http_port)]
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(Processes(zenoh_port, tmp, mode="VVV", prefix=keys.prefix))
+        with open(tmp / "view.log", "w") as log:
+            view = subprocess.Popen(view_cmd, stdout=log, stderr=subprocess.STDOUT)
+        stack.callback(_stop, view)
+        session = stack.enter_context(open_session(make_config(connect=[endpoint])))
+        wait_alive(session, keys, ["sim", "controller", "view"], timeout_s=60.0)
+        _wait_http(url, 20.0, tmp / "view.log")
+        estimate, _s1 = subscribe_latest(session, keys.state_object, ObjectState)
+        status, _s2 = subscribe_latest(session, keys.status("view"), Status)
+        assert estimate.wait(10.0) is not None, "no state/object from the controller"
+        browser = Browser(url, tmp / "profile", *WINDOW_PX, devtools_port)
+        stack.callback(browser.close)
+        yield ViewSystem(keys, session, browser, url, estimate, status, tmp)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=5.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
+def _drawn(system: ViewSystem, name: str) -> np.ndarray:
+    """A screenshot once the ball and the hand are drawn (saved as ``name``.png)."""
+
+    def ready() -> tuple[np.ndarray] | None:
+        rgb = system.browser.screenshot(system.tmp / f"{name}.png")
+        drawn = magenta_mask(rgb).sum() > 2500 and hand_pixels(rgb)[0] > 10000
+        return (rgb,) if drawn else None
+
+    # Seconds when the machine is idle; the bound is for software WebGL on a loaded machine.
+    return wait_for(ready, 60.0, f"the hand and the ball drawn ({name}.png)", poll_s=0.5)[0]
+
+
+def test_page_draws_the_hand_and_the_ball_follows_a_twist(system: ViewSystem) -> None:
+    """Screenshot, T_Y +10 mm/s for 2 s over Zenoh, screenshot: the ball moved as predicted."""
+    t0 = time.monotonic()
+    before = _drawn(system, "before")
+    print(f"page drawn after {time.monotonic() - t0:.1f} s")
+    before_G = np.array(system.estimate.get().position)
+    palm, blue = hand_pixels(before)
+    print(f"hand pixels: palm {palm}, blue {blue}; ball {magenta_mask(before).sum()}")
+    assert blue > 60, "no pivot links drawn"
+
+    twist = MessagePublisher(system.session, system.keys.cmd_twist)
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        twist.put(Twist(linear=[0.0, 0.01, 0.0], angular=[0.0, 0.0, 0.0]))
+        time.sleep(0.02)
+    twist.put(Twist.zero())
+    time.sleep(0.5)  # the watchdog and the estimate settle; the page redraws
+    after_G = np.array(system.estimate.get().position)
+    t0 = time.monotonic()
+    after = _drawn(system, "after")
+    print(f"second screenshot after {time.monotonic() - t0:.1f} s")
+
+    moved_mm = 1e3 * (after_G - before_G)
+    assert moved_mm[1] > 10.0, f"the controller did not move the ball: {moved_mm} mm"
+    predicted = projected_shift_px(before_G, after_G)
+    drawn = top_px(magenta_mask(after)) - top_px(magenta_mask(before))
+    print(f"estimate moved {moved_mm} mm: drawn {drawn} px, predicted {predicted} px")
+    cos = drawn @ predicted / (np.linalg.norm(drawn) * np.linalg.norm(predicted))
+    assert cos > 0.8, f"drawn shift {drawn} px is not along the predicted {predicted} px"
+    ratio = np.linalg.norm(drawn) / np.linalg.norm(predicted)
+    assert 0.5 < ratio < 1.5, f"drawn shift {drawn} px, predicted {predicted} px"
+
+    status = system.status.get()
+    assert status is not None and status.counters["frames"] > 10
+    assert status.counters["clients"] >= 1
+    assert status.detail.startswith(system.url)
+
+
+def click_button(label: str) -> str:
+    """JavaScript that clicks the page's button named ``label``; true if there is one."""
+    return f"""(() => {{
+      const b = [...document.querySelectorAll('button')].find(e => e.textContent === {label!r});
+      if (b) b.click();
+      return Boolean(b);
+    }})()"""
+
+
+def click_labelled(label: str) -> str:
+    """JavaScript that clicks the input labelled ``label`` (a checkbox); true if there is one."""
+    return f"""(() => {{
+      const l = [...document.querySelectorAll('label')].find(e => e.textContent === {label!r});
+      const input = l && document.getElementById(l.htmlFor);
+      if (input) input.click();
+      return Boolean(input);
+    }})()"""
+
+
+def test_panel_buttons_publish_mode_drive_and_stop(system: ViewSystem) -> None:
+    """The page's buttons: a configuration goes out on cmd/mode; drive streams; stop stops."""
+    modes: Latest[ModeCommand] = Latest(ModeCommand)
+    twists: Latest[Twist] = Latest(Twist)
+    subs = [
+        system.session.declare_subscriber(system.keys.cmd_mode, modes),
+        system.session.declare_subscriber(system.keys.cmd_twist, twists),
+    ]
+    try:
+        assert system.browser.evaluate(click_button("VVV")), "no VVV button"
+        assert modes.wait(5.0) is not None and modes.get().mode == "VVV"
+
+        assert system.browser.evaluate(click_labelled("drive")), "no drive checkbox"
+        wait_for(lambda: twists.received >= 10, 5.0, "twists while driving")
+        start = twists.received
+        time.sleep(1.0)
+        rate_hz = twists.received - start
+        print(f"drive: {rate_hz} twists/s")
+        assert 10 <= rate_hz <= 30  # TWIST_RATE_HZ = 20, the controller's watchdog is 0.2 s
+
+        assert system.browser.evaluate(click_button("stop")), "no stop button"
+        time.sleep(0.5)
+        stopped = twists.received
+        time.sleep(0.5)
+        assert twists.received == stopped, "twists still sent after stop"
+        assert twists.get() == Twist(linear=[0.0] * 3, angular=[0.0] * 3, stamp=twists.get().stamp)
+    finally:
+        for sub in subs:
+            sub.undeclare()
