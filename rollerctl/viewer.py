@@ -11,8 +11,9 @@ method takes wire messages (:mod:`rollerctl.messages`) or nothing (hide):
 - the contacts of the rollers with the estimated object (:func:`rollerctl.contact.contacts`
   on the model at the measured angles): points and normals (roller into object), for each
   finger whose roller is within :data:`CONTACT_GAP_M` of the surface;
-- the commanded (``cmd/twist``) and estimated (``state/object``) twists as arrows from the
-  object's centre, scaled by :data:`ARROW_M_PER_M_S` and :data:`ARROW_M_PER_RAD_S`.
+- the commanded (``cmd/twist``, thick) and estimated (``state/object``, thin, 4 mm above)
+  twists as arrows from the object's centre, scaled by :data:`ARROW_M_PER_M_S` and
+  :data:`ARROW_M_PER_RAD_S`.
 
 The object is a sphere of the radius given (the wire carries no shape; ``--radius`` is the
 same flag as the controller's and the sim's).
@@ -35,8 +36,9 @@ from rollerctl.params import JOINT_NAMES
 
 CONTACT_GAP_M = 0.002  # [m] a roller this close to the estimated surface is drawn in contact
 NORMAL_LENGTH_M = 0.02  # [m] drawn length of a contact normal
-ARROW_M_PER_M_S = 2.0  # [m per m/s] drawn length of a linear velocity (10 mm/s -> 20 mm)
-ARROW_M_PER_RAD_S = 0.04  # [m per rad/s] drawn length of an angular velocity (0.5 -> 20 mm)
+ARROW_M_PER_M_S = 5.0  # [m per m/s] drawn length of a linear velocity (10 mm/s -> 50 mm)
+ARROW_M_PER_RAD_S = 0.1  # [m per rad/s] drawn length of an angular velocity (0.5 -> 50 mm)
+ESTIMATE_ARROW_OFFSET_M = (0.0, 0.0, 0.004)  # [m] estimated arrows sit beside the commanded
 MIN_ARROW_M = 5e-4  # [m] shorter arrows are hidden (a zero twist draws nothing)
 
 # Colours, RGB 0-255 (the legend of README's `rollerctl view` section).
@@ -123,6 +125,7 @@ class HandScene:
             visible=False,
         )
         arrow = {"shaft_radius": 0.0008, "head_radius": 0.002, "head_length": 0.004}
+        thick = {"shaft_radius": 0.0013, "head_radius": 0.0032, "head_length": 0.006}
         zero = np.zeros((1, 2, 3))
         self._normals = scene.add_arrows(
             "/contacts/normals", zero, CONTACT_RGB, visible=False, **arrow
@@ -136,16 +139,26 @@ class HandScene:
             visible=False,
         )
         self._arrows = {
-            name: scene.add_arrows(f"/twist/{name}", zero, rgb, visible=False, **arrow)
-            for name, rgb in (
-                ("commanded_linear", COMMANDED_LINEAR_RGB),
-                ("commanded_angular", COMMANDED_ANGULAR_RGB),
-                ("estimated_linear", ESTIMATED_LINEAR_RGB),
-                ("estimated_angular", ESTIMATED_ANGULAR_RGB),
+            name: scene.add_arrows(f"/twist/{name}", zero, rgb, visible=False, **size)
+            for name, rgb, size in (
+                ("commanded_linear", COMMANDED_LINEAR_RGB, thick),
+                ("commanded_angular", COMMANDED_ANGULAR_RGB, thick),
+                ("estimated_linear", ESTIMATED_LINEAR_RGB, arrow),
+                ("estimated_angular", ESTIMATED_ANGULAR_RGB, arrow),
             )
         }
         self.drawn = Drawn(self.theta_rad.copy(), None, None, {})
         self.show_hand(None)
+
+    @staticmethod
+    def legend() -> str:
+        """What each colour means (markdown)."""
+        return (
+            "magenta, see-through: estimate (`state/object`) · green wireframe: sim ground "
+            "truth (`sim/object`) · red: contacts and normals (roller into object) · thick "
+            "blue/cyan: commanded v/ω · thin orange/yellow: estimated v/ω "
+            f"(50 mm = {0.05 / ARROW_M_PER_M_S * 1e3:g} mm/s or {0.05 / ARROW_M_PER_RAD_S:g} rad/s)"
+        )
 
     def show_hand(self, joints: JointState | None) -> None:
         """Pose the links at the measured joint angles (joints absent keep their last angle)."""
@@ -208,7 +221,8 @@ class HandScene:
             show = vector is not None and float(np.linalg.norm(vector)) >= MIN_ARROW_M
             handle.visible = show
             if show:
-                handle.points = _arrow(centre, vector).astype(np.float32)
+                start = centre + (ESTIMATE_ARROW_OFFSET_M if name.startswith("estimated") else 0)
+                handle.points = _arrow(start, vector).astype(np.float32)
 
     def update(
         self,

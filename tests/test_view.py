@@ -26,6 +26,7 @@ import zenoh
 from browser import CHROMIUM, Browser
 
 from rollerctl import viewer
+from rollerctl.commands import view
 from rollerctl.demo import Processes, free_port
 from rollerctl.messages import ModeCommand, ObjectState, Status, Twist
 from rollerctl.transport import (
@@ -213,6 +214,7 @@ def test_page_draws_the_hand_and_the_ball_follows_a_twist(system: ViewSystem) ->
     predicted = projected_shift_px(before_G, after_G)
     drawn = top_px(magenta_mask(after)) - top_px(magenta_mask(before))
     print(f"estimate moved {moved_mm} mm: drawn {drawn} px, predicted {predicted} px")
+    assert np.linalg.norm(drawn) > 5.0, f"the drawn ball did not move: {drawn} px"
     cos = drawn @ predicted / (np.linalg.norm(drawn) * np.linalg.norm(predicted))
     assert cos > 0.8, f"drawn shift {drawn} px is not along the predicted {predicted} px"
     ratio = np.linalg.norm(drawn) / np.linalg.norm(predicted)
@@ -272,3 +274,21 @@ def test_panel_buttons_publish_mode_drive_and_stop(system: ViewSystem) -> None:
     finally:
         for sub in subs:
             sub.undeclare()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--host", "192.0.2.1"],  # not an address of this machine: viser would retry forever
+        ["--port", "70000"],
+        ["--rate", "0"],
+        ["--radius", "-0.03"],
+        ["--connect", "tcp/192.0.2.1:7447"],  # the network rule: loopback only
+    ],
+)
+def test_view_refuses_bad_arguments_in_one_line(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert view.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rollerctl view: error: ")

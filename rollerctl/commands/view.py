@@ -195,7 +195,7 @@ class View:
             )
         with server.gui.add_folder("Status"):
             self._text = server.gui.add_markdown("starting")
-            server.gui.add_markdown(LEGEND)
+            server.gui.add_markdown(scene.legend())
         port = server.get_port()
         self.url = f"http://{self.args.host}:{port}"
         log.info("view of %s served at %s", k.prefix, self.url)
@@ -307,13 +307,6 @@ def status_markdown(
         f"**contacts** (gap) {gaps or '—'}",
     ]
     return "\n".join(lines)
-
-
-LEGEND = (
-    "magenta solid: estimate (`state/object`) · green wireframe: sim ground truth "
-    "(`sim/object`) · red: contacts and normals · blue/cyan: commanded v/ω · orange/yellow: "
-    "estimated v/ω (20 mm = 10 mm/s or 0.5 rad/s)"
-)
 
 
 def build_parser() -> argparse.ArgumentParser:
