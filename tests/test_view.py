@@ -1,7 +1,7 @@
 """`rollerctl view` in a real browser: sim, controller and view as processes, headless Chromium.
 
 The page is loaded in Debian's ``chromium`` (software WebGL), screenshotted, and the
-screenshot is read back: the hand must be drawn (the palm's dark grey and the links' blue),
+screenshot is read back: the hand must be drawn (the palm's bluish grey, the links' blue),
 and the drawn estimate of the ball must move on screen as the controller's estimate moves
 under a published twist (direction and length predicted from the camera of
 :mod:`rollerctl.viewer` and the object states on the wire).
@@ -245,8 +245,24 @@ def click_labelled(label: str) -> str:
     }})()"""
 
 
+DRIVE_TICKED = """(() => {
+  const l = [...document.querySelectorAll('label')].find(e => e.textContent === 'drive');
+  return document.getElementById(l.htmlFor).checked;
+})()"""
+
+
+def quiet(latest: Latest, duration_s: float) -> bool:
+    """Whether nothing arrives on ``latest`` for ``duration_s``."""
+    before = latest.received
+    time.sleep(duration_s)
+    return latest.received == before
+
+
 def test_panel_buttons_publish_mode_drive_and_stop(system: ViewSystem) -> None:
-    """The page's buttons: a configuration goes out on cmd/mode; drive streams; stop stops."""
+    """The panel: a configuration goes out on cmd/mode; drive streams, stop and closing stop.
+
+    Runs last: it closes the browser's page.
+    """
     modes: Latest[ModeCommand] = Latest(ModeCommand)
     twists: Latest[Twist] = Latest(Twist)
     subs = [
@@ -254,7 +270,7 @@ def test_panel_buttons_publish_mode_drive_and_stop(system: ViewSystem) -> None:
         system.session.declare_subscriber(system.keys.cmd_twist, twists),
     ]
     try:
-        assert system.browser.evaluate(click_button("VVV")), "no VVV button"
+        wait_for(lambda: system.browser.evaluate(click_button("VVV")), 60.0, "the VVV button")
         assert modes.wait(5.0) is not None and modes.get().mode == "VVV"
 
         assert system.browser.evaluate(click_labelled("drive")), "no drive checkbox"
@@ -268,9 +284,17 @@ def test_panel_buttons_publish_mode_drive_and_stop(system: ViewSystem) -> None:
         assert system.browser.evaluate(click_button("stop")), "no stop button"
         time.sleep(0.5)
         stopped = twists.received
-        time.sleep(0.5)
-        assert twists.received == stopped, "twists still sent after stop"
+        assert quiet(twists, 0.5), "twists still sent after stop"
         assert twists.get() == Twist(linear=[0.0] * 3, angular=[0.0] * 3, stamp=twists.get().stamp)
+
+        # Drive again, then the last browser tab goes away: the view stops by itself.
+        unticked = lambda: system.browser.evaluate(DRIVE_TICKED) is False  # noqa: E731
+        wait_for(unticked, 10.0, "the page showing drive off (a software-GL page lags)")
+        assert system.browser.evaluate(click_labelled("drive"))
+        wait_for(lambda: twists.received >= stopped + 10, 5.0, "twists while driving again")
+        system.browser.call("Page.close")
+        wait_for(lambda: quiet(twists, 0.5), 10.0, "the view stopping when the page closed")
+        assert twists.get().linear == [0.0] * 3 and twists.get().angular == [0.0] * 3
     finally:
         for sub in subs:
             sub.undeclare()

@@ -229,12 +229,12 @@ class View:
             )
 
     def run(self, node: Node) -> None:
-        """Redraw at ``--rate`` and drive the panel until SIGINT/SIGTERM."""
+        """Redraw at ``--rate`` while a browser watches, drive the panel, until SIGTERM."""
         draw_period_s = 1.0 / self.args.rate
         next_draw_s = time.monotonic()
         while not node.stop.is_set():
             now_s = time.monotonic()
-            if now_s >= next_draw_s:
+            if now_s >= next_draw_s and self._watched():
                 self.draw(now_s)
                 next_draw_s = max(next_draw_s + draw_period_s, now_s)
             if self.panel is not None:
@@ -242,6 +242,10 @@ class View:
             node.stop.wait(LOOP_PERIOD_S)
         if self.panel is not None and self.panel.driving:
             self.panel.stop()
+
+    def _watched(self) -> bool:
+        """Whether a browser is connected (nobody watching: nothing is drawn)."""
+        return self.server is not None and bool(self.server.get_clients())
 
     def status(self) -> Status:
         """``status/view``: where it is served, browser clients, frames, commands sent."""
