@@ -80,7 +80,8 @@ class ControlPanel:
     """Configuration buttons, twist sliders, drive and stop; publishes on the wire.
 
     GUI callbacks run on viser's threads; :meth:`tick` runs on the view's loop and sends the
-    twist while driving. Both only touch the panel's state under its lock.
+    twist while driving. Sending and switching drive off happen under one lock, so no slider
+    twist goes out after *stop*'s zero twists.
     """
 
     def __init__(
@@ -138,26 +139,28 @@ class ControlPanel:
         log.info("cmd/mode %s sent", mode)
 
     def stop(self) -> None:
-        """Drive off, sliders to zero, zero twists sent."""
-        self._drive.value = False
-        for slider in (*self._linear, *self._angular):
-            slider.value = 0.0
+        """Drive off, sliders to zero, zero twists sent (no slider twist can follow them)."""
         with self._lock:
+            self._drive.value = False
             for _ in range(STOP_REPEATS):
                 self._twist_pub.put(Twist.zero())
                 self.twists_sent += 1
+        for slider in (*self._linear, *self._angular):
+            slider.value = 0.0
 
     def tick(self, now_s: float) -> None:
         """Send the sliders' twist if driving and due (call from the view's loop)."""
         if not self.driving or now_s < self._next_twist_s:
             return
-        self._next_twist_s = now_s + 1.0 / TWIST_RATE_HZ
         try:
             twist = self.twist()
         except ValidationError as error:
             log.warning("twist not sent: %s", error)
             return
         with self._lock:
+            if not self.driving:  # stopped meanwhile
+                return
+            self._next_twist_s = now_s + 1.0 / TWIST_RATE_HZ
             self._twist_pub.put(twist)
             self.twists_sent += 1
 
