@@ -107,7 +107,9 @@ class HandScene:
             pin.buildGeomFromUrdf(model.model, urdf, pin.GeometryType.COLLISION),  # hidden
             pin.buildGeomFromUrdf(model.model, urdf, pin.GeometryType.VISUAL),
         )
-        self._hand.initViewer(viewer=server)  # our server: its host and port, not Pinocchio's
+        # Our server. Left to itself, initViewer opens one on viser's defaults, every
+        # interface and port 8080: viser 1.x swallows the `server_port` it passes.
+        self._hand.initViewer(viewer=server)
         self._hand.loadViewerModel(rootNodeName="/hand")
         r = object_radius_m
         self._estimate_frame = scene.add_frame(
@@ -218,11 +220,12 @@ class HandScene:
         centre = np.zeros(3) if estimate is None else np.array(estimate.position)
         for name, vector in vectors.items():
             handle = self._arrows[name]
-            show = vector is not None and float(np.linalg.norm(vector)) >= MIN_ARROW_M
-            handle.visible = show
-            if show:
-                start = centre + (ESTIMATE_ARROW_OFFSET_M if name.startswith("estimated") else 0)
-                handle.points = _arrow(start, vector).astype(np.float32)
+            if vector is None or float(np.linalg.norm(vector)) < MIN_ARROW_M:
+                handle.visible = False
+                continue
+            start = centre + (ESTIMATE_ARROW_OFFSET_M if name.startswith("estimated") else 0)
+            handle.points = _arrow(start, vector).astype(np.float32)
+            handle.visible = True
 
     def update(
         self,
