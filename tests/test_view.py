@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -224,6 +225,27 @@ def test_page_draws_the_hand_and_the_ball_follows_a_twist(system: ViewSystem) ->
     assert status is not None and status.counters["frames"] > 10
     assert status.counters["clients"] >= 1
     assert status.detail.startswith(system.url)
+
+
+def listening_addresses(port: int) -> set[str]:
+    """Local addresses with a TCP socket listening on ``port`` (from /proc/net/tcp, tcp6)."""
+    found: set[str] = set()
+    for table, family in (("tcp", socket.AF_INET), ("tcp6", socket.AF_INET6)):
+        path = Path("/proc/net") / table
+        for line in path.read_text().splitlines()[1:] if path.exists() else []:
+            fields = line.split()
+            address_hex, port_hex = fields[1].split(":")
+            if int(port_hex, 16) == port and fields[3] == "0A":  # 0A: LISTEN
+                raw = bytes.fromhex(address_hex)
+                words = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
+                found.add(socket.inet_ntop(family, words))
+    return found
+
+
+def test_page_binds_loopback_only_by_default(system: ViewSystem) -> None:
+    """Viser alone binds every interface; `rollerctl view` without --host binds 127.0.0.1."""
+    port = int(system.url.rsplit(":", 1)[1])
+    assert listening_addresses(port) == {"127.0.0.1"}
 
 
 def click_button(label: str) -> str:
