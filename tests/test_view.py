@@ -28,7 +28,7 @@ from browser import CHROMIUM, Browser
 
 from rollerctl import viewer
 from rollerctl.commands import view
-from rollerctl.demo import Processes, free_port
+from rollerctl.commands.demo import Processes, free_port
 from rollerctl.messages import ModeCommand, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,

@@ -36,9 +36,9 @@ import threading
 import time
 from typing import TYPE_CHECKING
 
+from rollerctl.configurations import MODES
 from rollerctl.exceptions import ValidationError
 from rollerctl.messages import (
-    MODES,
     JointState,
     ModeCommand,
     ObjectState,
