@@ -157,13 +157,15 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ViewSystem]:
             view = subprocess.Popen(view_cmd, stdout=log, stderr=subprocess.STDOUT)
         stack.callback(_stop, view)
         session = stack.enter_context(open_session(make_config(connect=[endpoint])))
-        wait_alive(session, keys, ["sim", "controller", "view"], timeout_s=60.0)
-        _wait_http(url, 20.0, tmp / "view.log")
         estimate, _s1 = subscribe_latest(session, keys.state_object, ObjectState)
         status, _s2 = subscribe_latest(session, keys.status("view"), Status)
-        assert estimate.wait(10.0) is not None, "no state/object from the controller"
+        wait_alive(session, keys, ["view"], timeout_s=60.0)
+        _wait_http(url, 20.0, tmp / "view.log")
+        # The page loads (software WebGL: seconds) while the sim and the controller start.
         browser = Browser(url, tmp / "profile", *WINDOW_PX, devtools_port)
         stack.callback(browser.close)
+        wait_alive(session, keys, ["sim", "controller"], timeout_s=60.0)
+        assert estimate.wait(10.0) is not None, "no state/object from the controller"
         yield ViewSystem(keys, session, browser, url, estimate, status, tmp)
 
 
@@ -189,7 +191,7 @@ def _drawn(system: ViewSystem, name: str) -> np.ndarray:
 
 
 def test_page_draws_the_hand_and_the_ball_follows_a_twist(system: ViewSystem) -> None:
-    """Screenshot, T_Y +10 mm/s for 2 s over Zenoh, screenshot: the ball moved as predicted."""
+    """Screenshot, T_Y +10 mm/s over Zenoh until 15 mm, screenshot: the ball moved as predicted."""
     t0 = time.monotonic()
     before = _drawn(system, "before")
     print(f"page drawn after {time.monotonic() - t0:.1f} s")
@@ -199,8 +201,8 @@ def test_page_draws_the_hand_and_the_ball_follows_a_twist(system: ViewSystem) ->
     assert blue > 60, "no pivot links drawn"
 
     twist = MessagePublisher(system.session, system.keys.cmd_twist)
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end:
+    end = time.monotonic() + 6.0  # 1.5 s on an idle machine; a loaded one runs the sim slower
+    while time.monotonic() < end and system.estimate.get().position[1] < before_G[1] + 0.015:
         twist.put(Twist(linear=[0.0, 0.01, 0.0], angular=[0.0, 0.0, 0.0]))
         time.sleep(0.02)
     twist.put(Twist.zero())
