@@ -13,7 +13,7 @@ components' status. The control panel publishes ``cmd/mode`` (one button per con
 and, while *drive* is on, the sliders' twist on ``cmd/twist`` at :data:`TWIST_RATE_HZ` (the
 controller's watchdog stops the object 0.2 s after the last one); *stop* zeroes the sliders,
 turns drive off and sends zero twists. Drive turns off by itself when the last browser tab
-disconnects.
+disconnects. With no browser connected nothing is drawn (the subscriptions stay).
 
 The page binds 127.0.0.1 unless ``--host`` says otherwise (viser's own default is every
 interface); anyone who can reach the page can move the hand, so ``--no-control`` serves it
