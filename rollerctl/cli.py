@@ -16,6 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
     "ros": ("rollerctl.ros.adapter", "the hand as a ROS 2 node (rmw_zenoh conventions)"),
     "record": ("rollerctl.ros.record", "record every key of a running system to MCAP"),
+    "view": ("rollerctl.commands.view", "the hand live in a browser, with a control panel"),
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
 }
