@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.contact import ObjectShape
-from rollerctl.linalg import clamp
+from rollerctl.linalg import clamp, symmetric_eigen
 from rollerctl.model import HandModel, RollerKinematics
 
 __all__ = ["CLEAR_M", "MAX_STEP_M", "MIN_OBSERVABILITY", "fit_centre", "fit_centre_to_contacts"]
@@ -40,7 +40,7 @@ def _centre_step(
     """One Gauss-Newton step δ (3) of the centre, within the span the normals observe."""
     normals = normals * sqrt_w[:, None]
     gaps = (gaps_all - target_gap_m) * sqrt_w
-    eigval, eigvec = np.linalg.eigh(normals.T @ normals)
+    eigval, eigvec = symmetric_eigen(normals.T @ normals)
     seen = eigval > MIN_OBSERVABILITY
     rhs = eigvec.T @ (normals.T @ gaps)
     delta = -eigvec[:, seen] @ (rhs[seen] / eigval[seen])

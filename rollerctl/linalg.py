@@ -1,15 +1,17 @@
 """Small-array helpers of the per-tick math: cross-product matrices, clamps, row-wise dots.
 
-NumPy's generic entry points (``np.clip``, ``np.einsum``, ``np.cross``) pay a dispatch cost
-of several microseconds that exceeds the arithmetic on the 3-vectors of a hand; these are
-the same operations through the direct ufuncs and matmul.
+NumPy's generic entry points (``np.clip``, ``np.einsum``, ``np.cross``, ``np.linalg.eigh``)
+pay a dispatch cost of several microseconds that exceeds the arithmetic on the 3-vectors and
+6 × 6 matrices of a hand; these are the same operations through the direct ufuncs, matmul
+and LAPACK.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.lapack import dsyevd
 
-__all__ = ["LEVI_CIVITA", "clamp", "row_dot", "skew"]
+__all__ = ["LEVI_CIVITA", "clamp", "row_dot", "skew", "symmetric_eigen"]
 
 #: The Levi-Civita symbol ε_ijk (3, 3, 3).
 LEVI_CIVITA = np.zeros((3, 3, 3))
@@ -27,6 +29,18 @@ def skew(v: np.ndarray) -> np.ndarray:
 def clamp(x: np.ndarray | float, lo: np.ndarray | float, hi: np.ndarray | float) -> np.ndarray:
     """``x`` brought within ``[lo, hi]``, elementwise (``np.clip``'s values)."""
     return np.minimum(np.maximum(x, lo), hi)
+
+
+def symmetric_eigen(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and eigenvectors (columns) of a symmetric matrix (LAPACK dsyevd).
+
+    Raises:
+        np.linalg.LinAlgError: LAPACK did not converge.
+    """
+    eigval, eigvec, info = dsyevd(a)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dsyevd: info {info}")
+    return eigval, eigvec
 
 
 def row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:

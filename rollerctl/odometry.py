@@ -18,6 +18,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dpotrf, dpotrs
 
+from rollerctl.linalg import symmetric_eigen
+
 __all__ = ["Odometry", "Rows", "integrate_pose", "twist_from_joint_rates"]
 
 
@@ -51,7 +53,7 @@ def twist_from_joint_rates(
             chol, info = dpotrf(gram, 1)  # lower
             if info == 0 and np.diag(chol).min() ** 2 > rank_tol * np.trace(gram):
                 return dpotrs(chol, rhs, 1)[0]
-        eigval, eigvec = np.linalg.eigh(gram)
+        eigval, eigvec = symmetric_eigen(gram)
         keep = eigval > rank_tol * max(float(eigval[-1]), 1e-300)
         nu = nu + null @ (eigvec[:, keep] @ ((eigvec[:, keep].T @ rhs) / eigval[keep]))
         null = null @ eigvec[:, ~keep]

@@ -272,13 +272,17 @@ class Controller:
         ctx = problem.context
         closing = problem.proximal_closing
         x = np.concatenate((theta_dot, self.odometry.twist))
+        speed = np.sqrt(((ctx.rows.linear @ x) ** 2).sum(axis=1))  # per contact [m/s]
         for k, i in enumerate(ctx.fingers):
             j = PROXIMAL_IDX[i - 1]
             if command is not None:
                 press[i - 1] = closing[i - 1] * (command.position_rad[j] - theta[j])
             if problem.layout.roles[i] in DRIVING:
-                slip[i - 1] = float(np.linalg.norm(ctx.rows.linear[k] @ x))
-        return self.grasp_monitor.update(press, self._expected_press, slip, elapsed_s)
+                slip[i - 1] = speed[k]
+        # While one finger of an opposed pair yields, the other pushes the object along and
+        # may run onto its own target without losing it: the press says nothing then.
+        expected = self._expected_press if self.yielding.fraction.max() < 0.05 else np.zeros(3)
+        return self.grasp_monitor.update(press, expected, slip, elapsed_s)
 
     def _fit_contacts(self, rollers) -> None:
         """Move the estimated centre toward the one the measured contacts imply.
@@ -300,6 +304,7 @@ class Controller:
                 fingers,
                 p.roller_radius,
                 p.roller_length,
+                iterations=self.settings.contact_fit_iterations,
             )
         except ContactError:
             return

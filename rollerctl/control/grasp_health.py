@@ -6,7 +6,9 @@
 - **Lost**: the finger reaches its target, because nothing stops it any more. A pressing
   finger whose press (target − measured, toward the object) stays below
   ``loss_press_fraction`` of the press it should have for ``loss_time_s`` has lost the
-  object (a finger that yields has no press to lose and is not judged).
+  object. While a finger yields (:mod:`rollerctl.control.yielding`) no finger is judged: the
+  yielding one has no press to lose, and the opposite one pushes the object along and may
+  run onto its own target while still on it.
 - **Slipping**: the measured joint rates disagree with the estimated object twist at the
   contact (the no-slip residual of the estimate's rows) by more than ``slip_speed_m_s`` for
   ``slip_time_s``.
@@ -28,11 +30,11 @@ IN_CONTACT, SLIPPING, LOST, NOT_PRESSING = "in_contact", "slipping", "lost", "no
 
 @dataclass(frozen=True)
 class GraspHealth:
-    """Per finger (1..3): its state, its press [rad] and its contact's slip speed [m/s]."""
+    """Per finger: its state (1..3), its press [rad] and its contact's slip speed [m/s] (3)."""
 
     states: dict[int, str]
-    press_rad: dict[int, float] = field(default_factory=dict)
-    slip_m_s: dict[int, float] = field(default_factory=dict)
+    press_rad: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    slip_m_s: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
     reason: str = ""
 
     @property
@@ -81,25 +83,27 @@ class GraspMonitor:
         self._low_s = np.where(low, self._low_s + elapsed_s, 0.0)
         slipping = np.nan_to_num(slip_m_s) > s.slip_speed_m_s
         self._slip_s = np.where(slipping, self._slip_s + elapsed_s, 0.0)
+        lost = self._low_s >= s.loss_time_s
+        slips = self._slip_s >= s.slip_time_s
+        if not (lost.any() or slips.any()):  # the common case
+            states = {
+                i: IN_CONTACT if j else NOT_PRESSING for i, j in zip(FINGERS, judged, strict=True)
+            }
+            return GraspHealth(states, press_rad, slip_m_s)
         states: dict[int, str] = {}
         reasons: list[str] = []
         for k, i in enumerate(FINGERS):
-            if self._low_s[k] >= s.loss_time_s:
+            if lost[k]:
                 states[i] = LOST
                 reasons.append(
                     f"finger {i} lost the object (reached its target: press "
                     f"{np.degrees(press_rad[k]):.2f}° of {np.degrees(expected_press_rad[k]):.2f}°)"
                 )
-            elif self._slip_s[k] >= s.slip_time_s:
+            elif slips[k]:
                 states[i] = SLIPPING
                 reasons.append(f"finger {i} slipping ({1e3 * slip_m_s[k]:.1f} mm/s)")
             elif judged[k]:
                 states[i] = IN_CONTACT
             else:
                 states[i] = NOT_PRESSING
-        return GraspHealth(
-            states,
-            {i: float(press_rad[k]) for k, i in enumerate(FINGERS)},
-            {i: float(slip_m_s[k]) for k, i in enumerate(FINGERS)},
-            "; ".join(reasons),
-        )
+        return GraspHealth(states, press_rad, slip_m_s, "; ".join(reasons))

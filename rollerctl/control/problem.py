@@ -10,6 +10,7 @@ Solving is elsewhere (:mod:`rollerctl.control.solvers`): tests inspect the matri
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +86,7 @@ class QPProblem:
         approach = self.layout.approach
         return float(approach.gaps_m(self.context).max()) if approach is not None else 0.0
 
-    @property
+    @functools.cached_property
     def proximal_closing(self) -> np.ndarray:
         """(3,) per finger: +1 if raising its proximal closes on the object, −1 if not, 0: clear."""
         fingers = np.array(self.context.fingers, dtype=int)

@@ -55,13 +55,16 @@ class ControllerSettings:
     yield_speed_m_s: float = 0.002
     yield_deadband_m_s: float = 0.0005  # ... beyond this approach speed
     yield_effort_gain: float = 1.0
-    opposed_cos: float = -0.5  # two contacts are opposite when their normals' cosine is below
+    #: two contacts are opposite when their normals' horizontal parts' cosine is below
+    opposed_cos: float = -0.5
     #: Position targets integrate the commanded rates (the reference), kept within this band
     #: of the measured angle so that a blocked joint cannot wind its reference up.
     reference_band_rad: float = math.radians(2.5)
     #: Gain [-] of the per-tick correction of the object centre from the contact gaps of the
     #: measured joints (rollerctl.estimation); 0 disables it.
     contact_fit_gain: float = 1.0
+    #: Gauss-Newton steps of that fit per tick (it runs every tick: one step keeps up).
+    contact_fit_iterations: int = 1
     #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
     #: below this fraction of its commanded press for loss_time_s has lost the object; a
     #: contact whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.

@@ -19,7 +19,19 @@ from rollerctl.control.settings import ControllerSettings
 from rollerctl.linalg import clamp, row_dot, skew
 from rollerctl.params import FINGERS
 
-__all__ = ["Yielding", "approach_speeds_m_s"]
+__all__ = ["Yielding", "approach_speeds_m_s", "horizontal_directions"]
+
+
+def horizontal_directions(normals_G: np.ndarray) -> np.ndarray:
+    """Unit directions (K, 3) of the normals in the palm's horizontal plane (⟂ Z_G).
+
+    Two fingers squeeze against each other when these point apart: a ball larger than the
+    nominal one sits lower on HH rollers, its contact normals tilt up by 40–50° and the
+    full normals are no longer opposite, while their horizontal parts still are.
+    """
+    flat = normals_G * np.array([1.0, 1.0, 0.0])
+    norm = np.sqrt(row_dot(flat, flat))
+    return flat / np.maximum(norm, 1e-9)[:, None]
 
 
 def approach_speeds_m_s(
@@ -61,8 +73,8 @@ class Yielding:
         out[idx] = self.fraction[idx]  # a finger that does not press does not yield
         if rows:
             speeds = approach_speeds_m_s(contacts, twist_G, centre_G)[rows]
-            normals = contacts.normal_G[rows]
-            opposed = normals @ normals.T < s.opposed_cos  # the diagonal is never opposed
+            squeeze = horizontal_directions(contacts.normal_G[rows])
+            opposed = squeeze @ squeeze.T < s.opposed_cos  # the diagonal is never opposed
             # toward finger a and away from an opposite b: min(speed_a, −speed_b), the best b
             pair = np.minimum(speeds[:, None], -speeds[None, :])
             best = np.where(opposed, pair, -np.inf).max(axis=1) - s.yield_deadband_m_s

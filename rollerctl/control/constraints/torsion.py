@@ -57,7 +57,7 @@ class SpinFollows(Constraint):
         free = vt[rank:]  # (f, 6): Nᵀ
         spin = flat[self.spin_rows]  # (K, 15): S = [S_θ, S_ν]
         rows = free @ (spin[:, N_Q:].T @ (self.weights[:, None] * spin))
-        norms = np.linalg.norm(rows, axis=1)
+        norms = np.sqrt((rows**2).sum(axis=1))
         rows = rows[norms > 1e-12] / norms[norms > 1e-12, None]
         labels = tuple(f"torsion/{k}" for k in range(len(rows)))
         return Equality(rows, np.zeros(len(rows)), labels)
