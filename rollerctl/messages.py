@@ -275,6 +275,30 @@ class Status(msgspec.Struct, kw_only=True):
         _finite("counters", list(self.counters.values()))
 
 
+#: Per-finger contact states carried by GraspState.
+CONTACT_STATES: tuple[str, ...] = ("in_contact", "slipping", "lost", "not_pressing")
+
+
+class GraspState(msgspec.Struct, kw_only=True):
+    """Per-finger contact state from the joints alone (``state/grasp``, controller → all).
+
+    ``contact`` maps finger ("1", "2", "3") to one of :data:`CONTACT_STATES`; ``grip`` to the
+    commanded proximal effort limit [N·m]; ``reason`` says why anything is not nominal.
+    """
+
+    contact: dict[str, str]
+    grip: dict[str, float]
+    reason: str = ""
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        for finger, state in self.contact.items():
+            if finger not in ("1", "2", "3") or state not in CONTACT_STATES:
+                raise ValidationError("schema", f"contact {finger!r}: {state!r}")
+        _finite("grip", list(self.grip.values()))
+        _stamp(self.stamp)
+
+
 _ENCODER = msgspec.json.Encoder()
 _DECODERS: dict[type, msgspec.json.Decoder[Any]] = {}
 

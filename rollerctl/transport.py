@@ -245,6 +245,7 @@ class Keys:
         self.state_object = f"{prefix}/state/object"
         self.sim_object = f"{prefix}/sim/object"
         self.state_object_measured = f"{prefix}/state/object_measured"
+        self.state_grasp = f"{prefix}/state/grasp"
         self.status_all = f"{prefix}/status/*"
         self.alive_all = f"{prefix}/alive/*"
 

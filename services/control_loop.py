@@ -35,8 +35,8 @@ from rollerctl.contact import pose_from_position
 from rollerctl.control import Controller, Diagnostics, Target
 from rollerctl.control import JointState as MeasuredJoints
 from rollerctl.control.grasp_health import GraspHealth
-from rollerctl.messages import JointCommand, JointState, ObjectState
-from rollerctl.params import JOINT_NAMES
+from rollerctl.messages import GraspState, JointCommand, JointState, ObjectState
+from rollerctl.params import FINGERS, JOINT_NAMES
 from rollerctl.ratelimit import RateLimitedLog
 
 __all__ = ["MAX_CATCH_UP_S", "ControlLoop", "LoopStats", "TickOutput"]
@@ -91,6 +91,21 @@ class TickOutput:
     command: JointCommand | None
     diagnostics: Diagnostics | None
     measured: bool = False  # an external pose measurement was blended in this tick
+
+    def grasp_state(self, stamp: float) -> GraspState | None:
+        """``state/grasp`` from the tick's grasp health (None before the first judgement)."""
+        diag = self.diagnostics
+        if diag is None or diag.grasp is None:
+            return None
+        grip = {} if self.command is None else self.command.as_dict()
+        return GraspState(
+            contact={str(i): state for i, state in diag.grasp.states.items()},
+            grip={
+                str(i): abs(grip[f"proximal_{i}"][2]) for i in FINGERS if f"proximal_{i}" in grip
+            },
+            reason=diag.grasp.reason,
+            stamp=stamp,
+        )
 
     def object_state(self, stamp: float) -> ObjectState | None:
         """``state/object`` from the tick's estimate (None without one)."""

@@ -148,10 +148,12 @@ class ControllerService:
         pose_in = node.latest(keys.state_object_measured, ObjectState)
         cmd_pub = node.publisher(keys.cmd_joints)
         obj_pub = node.publisher(keys.state_object)
+        grasp_pub = node.publisher(keys.state_grasp)
         object_every = max(1, round(args.rate / args.object_rate))
         notifier = SystemdNotifier()
         notifier.ready()
         modes_seen = 0
+        iterations = 0
         next_tick = time.monotonic()
         while not node.stop.is_set():
             now = time.monotonic()
@@ -175,8 +177,13 @@ class ControllerService:
             out = self.loop.tick(state, state_t, twist_G, twist_t, measured)
             if out.command is not None:
                 cmd_pub.put(out.command)
-            if out.diagnostics is not None and self.stats.ticks % object_every == 0:
-                obj_pub.put(out.object_state(time.time()))
+            iterations += 1
+            if out.diagnostics is not None and iterations % object_every == 0:
+                stamp = time.time()
+                obj_pub.put(out.object_state(stamp))
+                grasp = out.grasp_state(stamp)
+                if grasp is not None:
+                    grasp_pub.put(grasp)
         notifier.stopping()
         hold = self.loop.hold_command()
         if hold is not None:

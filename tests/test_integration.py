@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from rollerctl.commands.demo import Processes, angular_rate, free_port
-from rollerctl.messages import JointState, ObjectState, Status, Twist
+from rollerctl.messages import GraspState, JointState, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,
     LatestByKey,
@@ -109,6 +109,17 @@ class TestOneVVVSystem:
         print(f"VVV R_Z achieved {w[2]:.3f} rad/s (cmd 0.5), drift {drift_mm:.2f} mm")
         assert_rate(w[2], 0.5)
         assert drift_mm < 1.0
+
+    def test_state_grasp_reports_every_finger_in_contact(self, vvv: System) -> None:
+        """``state/grasp`` arrives from the controller: VVV's three fingers in contact, a grip."""
+        grasp, sub = subscribe_latest(vvv.session, vvv.keys.state_grasp, GraspState)
+        try:
+            msg = grasp.wait(5.0)
+            assert msg is not None, "no state/grasp"
+            assert msg.contact == {"1": "in_contact", "2": "in_contact", "3": "in_contact"}
+            assert all(g > 0.0 for g in msg.grip.values()) and msg.reason == ""
+        finally:
+            sub.undeclare()
 
     def test_watchdog_stops_motion_when_commands_stop(self, vvv: System) -> None:
         """No cmd/twist for > 0.2 s: the ball stops turning (zero twist), grasp held."""
