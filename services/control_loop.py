@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.configurations import MODES, coupling_weights
+from rollerctl.configurations import TWIST_AXES as AXES
 from rollerctl.contact import pose_from_position
 from rollerctl.control import Controller, Diagnostics, Target
 from rollerctl.control import JointState as MeasuredJoints
@@ -46,6 +47,10 @@ __all__ = ["MAX_CATCH_UP_S", "ControlLoop", "LoopStats", "TickOutput"]
 MAX_CATCH_UP_S = 0.03
 #: A joint may move this much farther than its velocity limit over the time between two
 #: states (and this many seconds of slack) before the state is suspect.
+#: A commanded axis delivered below this fraction of its command is reported as limited.
+LIMITED_FRACTION = 0.9
+#: Commands below these [m/s], [rad/s] are not judged (numerical noise, zero commands).
+_JUDGED = np.array([1e-4] * 3 + [1e-3] * 3)
 JUMP_FACTOR = 1.5
 JUMP_SLACK_S = 0.05
 
@@ -73,6 +78,8 @@ class LoopStats:
     remainder_norm: float = 0.0
     detail: str = "starting"
     grasp: GraspHealth | None = None  # the last tick's per-finger contact state
+    remainder: tuple[float, ...] = (0.0,) * 6  # ν_d − ν of the last solved tick
+    limited: str = ""  # the commanded axes delivered below LIMITED_FRACTION, and why
     tick_us: list[float] = field(default_factory=list)  # recent tick times (bounded)
 
     def record_tick_us(self, us: float, keep: int = 4096) -> None:
@@ -121,6 +128,27 @@ class TickOutput:
             source="feedback" if self.measured else "odometry",
             stamp=stamp,
         )
+
+
+def limited_axes(twist_G: np.ndarray, diag: Diagnostics) -> str:
+    """The commanded axes delivered short, as "T_Y at 62 % (joint limit: roller_1)".
+
+    An axis is judged when its command exceeds numerical noise; it is limited when the QP's
+    twist carries less than :data:`LIMITED_FRACTION` of it along the command. The reason is
+    the joints on a bound of the box, else that the configuration cannot produce it (Table
+    II's "none" or a coupling that the other axes' commands forbid).
+    """
+    judged = np.abs(twist_G) > _JUDGED
+    if not judged.any():
+        return ""
+    fraction = np.divide(diag.twist, twist_G, out=np.ones(6), where=judged)
+    short = np.flatnonzero(judged & (fraction < LIMITED_FRACTION))
+    if not len(short):
+        return ""
+    limits = diag.active_limits
+    why = f"joint limit: {', '.join(limits)}" if limits else f"not a motion of {diag.goal} alone"
+    axes = ", ".join(f"{AXES[k][0]}_{AXES[k][1]} at {100 * fraction[k]:.0f} %" for k in short)
+    return f"{axes} ({why})"
 
 
 class ControlLoop:
@@ -241,6 +269,8 @@ class ControlLoop:
         s.qp_status, s.qp_iterations = diag.status, diag.iterations
         s.configuration, s.transition_progress = diag.configuration, diag.progress
         s.remainder_norm = float(np.linalg.norm(diag.remainder))
+        s.remainder = tuple(diag.remainder.tolist())
+        s.limited = limited_axes(twist_G, diag) if diag.status == "solved" else ""
         s.grasp = diag.grasp
         if diag.status != "solved":
             out = self._hold(

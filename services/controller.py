@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from rollerctl.configurations import MODES
+from rollerctl.configurations import TWIST_AXES as AXES
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller
 from rollerctl.grasp_force import uniform_grip
@@ -130,11 +131,14 @@ class ControllerService:
             "remainder_norm": round(s.remainder_norm, 6),
         }
         detail = f"{s.detail}; mode {s.configuration}; goal {self.loop.goal}; qp {s.qp_status}"
+        if s.detail == "running" and s.limited:
+            detail += f"; limited: {s.limited}"
+        counters |= {f"remainder_{a}": round(r, 6) for a, r in zip(AXES, s.remainder, strict=True)}
         state = (
             "fault"
             if s.detail.startswith("fault")
             else "ok"
-            if s.detail == "running"
+            if s.detail == "running" and not s.limited
             else "degraded"
         )
         return Status(component=COMPONENT, state=state, detail=detail, counters=counters)

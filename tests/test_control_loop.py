@@ -167,3 +167,14 @@ def test_a_state_that_jumps_beyond_the_velocity_limits_is_rejected(setup):
     assert out.command is not None and out.command.velocity == [0.0] * 9
     tick(loop, clock, theta)  # the real state goes on
     assert len(ctl.calls) == calls + 1
+
+
+def test_an_axis_the_configuration_cannot_produce_is_reported_limited(setup):
+    """VVV asked for T_Z (Table II: none): limited, with the axis and the reason named."""
+    clock, _, loop, theta = setup
+    tick(loop, clock, theta, np.array([0, 0, 0.01, 0, 0, 0.5]))
+    assert loop.stats.limited.startswith("T_Z at"), loop.stats.limited
+    assert "not a motion of VVV" in loop.stats.limited
+    assert "R_Z" not in loop.stats.limited  # the possible axis is delivered
+    tick(loop, clock, theta, np.array([0, 0, 0, 0, 0, 0.5]))
+    assert loop.stats.limited == ""
