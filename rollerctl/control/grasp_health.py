@@ -81,7 +81,7 @@ class GraspMonitor:
         judged = expected_press_rad > 0.25 * s.preload_rad
         low = judged & (press_rad < s.loss_press_fraction * expected_press_rad)
         self._low_s = np.where(low, self._low_s + elapsed_s, 0.0)
-        slipping = np.nan_to_num(slip_m_s) > s.slip_speed_m_s
+        slipping = slip_m_s > s.slip_speed_m_s  # NaN (no contact) compares False
         self._slip_s = np.where(slipping, self._slip_s + elapsed_s, 0.0)
         lost = self._low_s >= s.loss_time_s
         slips = self._slip_s >= s.slip_time_s

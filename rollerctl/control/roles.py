@@ -67,21 +67,27 @@ TOUCHING = PRESSING
 def transition_roles(source: str, goal: str) -> dict[int, Role]:
     """Roles while going from ``source`` to ``goal`` (equal names: the settled roles).
 
-    A finger used by both keeps the goal's role, except that one whose pivot turns (its
-    roller changes between V, H and P) is a soft finger while it does: the pivot turns the
-    object through the contact's torsional friction, which the estimate must follow. A
-    finger used only by the goal approaches, and one the goal does not use opens.
+    A finger used by both keeps the goal's role, except that fingers whose pivots turn
+    together (two or more rollers changing between V, H and P) are soft fingers while they
+    do: their pivots turn the object through the contacts' torsional friction, which the
+    estimate must follow. One pivot turning alone (finger 3 into VVH) does not turn the
+    object against the others' friction. A finger used only by the goal approaches, and one
+    the goal does not use opens.
     """
     src, dst = CONTROL_ROLES[source], CONTROL_ROLES[goal]
     if source == goal:
         return dict(dst)
-    turning = configuration(source).roles, configuration(goal).roles
+    letters = configuration(source).roles, configuration(goal).roles
+    turning = {
+        i
+        for i in FINGERS
+        if src[i] is not Role.OPEN and dst[i] is not Role.OPEN and letters[0][i] != letters[1][i]
+    }
     out: dict[int, Role] = {}
     for i in FINGERS:
         used_src, used_dst = src[i] is not Role.OPEN, dst[i] is not Role.OPEN
         if used_src and used_dst:
-            pivot_turns = turning[0][i] != turning[1][i] and dst[i] in DRIVING
-            out[i] = Role.DRIVE if pivot_turns else dst[i]
+            out[i] = Role.DRIVE if i in turning and len(turning) >= 2 else dst[i]
         elif used_dst:
             out[i] = Role.APPROACH
         else:

@@ -23,10 +23,12 @@ import numpy as np
 from rollerctl.control.constraints.base import Constraint, Equality
 from rollerctl.control.context import N_Q, ROWS_PER_CONTACT, SPIN, TickContext
 from rollerctl.control.limits.base import Box
+from rollerctl.linalg import symmetric_eigen
 
 __all__ = ["SpinFollows"]
 
-#: Singular values of the hard rows' ν-part below this fraction of the largest are free.
+#: Singular values of the hard rows' ν-part below this fraction of the largest are free
+#: (compared as eigenvalues of its Gram matrix, squared).
 RANK_TOL = 1e-6
 
 
@@ -52,9 +54,9 @@ class SpinFollows(Constraint):
     def equality(self, ctx: TickContext, box: Box) -> Equality:
         """One unit row per free direction of ν (none when the hard rows fix ν)."""
         flat = ctx.rows.flat
-        _, sv, vt = np.linalg.svd(flat[self.hard_rows][:, N_Q:])
-        rank = int(np.sum(sv > RANK_TOL * sv[0])) if len(sv) else 0
-        free = vt[rank:]  # (f, 6): Nᵀ
+        g_nu = flat[self.hard_rows][:, N_Q:]
+        eigval, eigvec = symmetric_eigen(g_nu.T @ g_nu)  # ascending
+        free = eigvec[:, eigval <= RANK_TOL**2 * eigval[-1]].T  # (f, 6): Nᵀ
         spin = flat[self.spin_rows]  # (K, 15): S = [S_θ, S_ν]
         rows = free @ (spin[:, N_Q:].T @ (self.weights[:, None] * spin))
         norms = np.sqrt((rows**2).sum(axis=1))
