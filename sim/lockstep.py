@@ -41,6 +41,8 @@ class Trace:
     estimate_rotation_G: list[np.ndarray] = field(default_factory=list)
     twist_qp: list[np.ndarray] = field(default_factory=list)
     status: list[str] = field(default_factory=list)
+    configuration: list[str] = field(default_factory=list)  # the active configuration
+    settled: list[bool] = field(default_factory=list)  # goal configuration reached
 
     def average_twist(self) -> np.ndarray:
         """Average achieved twist (ground truth) [m/s, rad/s] over the run, in G."""
@@ -52,6 +54,14 @@ class Trace:
     def drift_m(self) -> float:
         """Distance [m] of the ball's centre from its start at the end of the run."""
         return float(np.linalg.norm(self.position_G[-1] - self.position_G[0]))
+
+    def estimate_position_error_m(self) -> float:
+        """Distance [m] of the estimated centre from the true one at the end of the run."""
+        return float(np.linalg.norm(self.estimate_G[-1] - self.position_G[-1]))
+
+    def estimate_orientation_error_rad(self) -> float:
+        """Angle [rad] between the estimated and the true orientation at the end of the run."""
+        return float(np.linalg.norm(pin.log3(self.estimate_rotation_G[-1].T @ self.rotation_G[-1])))
 
 
 class Lockstep:
@@ -65,15 +75,35 @@ class Lockstep:
         control_period_s: float = 0.002,
         scene: Scene | None = None,
         grip_effort: float | None = None,
+        friction: float = NOMINAL_SPHERE.friction,
     ) -> None:
-        self.scene = scene or Scene(ObjectSpec.sphere(radius_m, mass_kg))
+        """A settled grasp of a sphere and its controller.
+
+        Args:
+            mode: the configuration the hand starts in.
+            radius_m: sphere radius [m] (scene and controller).
+            mass_kg: sphere mass [kg] (scene and the controller's grip table).
+            control_period_s: controller tick [s].
+            scene: an existing scene (its object then stands for the sphere).
+            grip_effort: one proximal effort [N·m] for every configuration instead of the
+                grip table.
+            friction: Coulomb friction of the ball on the rollers (scene and grip table).
+        """
+        # The controller first: when it cannot be built (no grasp of this sphere), no
+        # PyBullet client is left open.
         grasp = nominal_grasp(mode, radius_m)
-        self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
         model = HandModel()
         efforts = None if grip_effort is None else uniform_grip(model, grip_effort)
         controller = Controller(
-            model, mode, shape=Sphere(radius_m), object_mass_kg=mass_kg, effort_limits=efforts
+            model,
+            mode,
+            shape=Sphere(radius_m),
+            object_mass_kg=mass_kg,
+            friction=friction,
+            effort_limits=efforts,
         )
+        self.scene = scene or Scene(ObjectSpec.sphere(radius_m, mass_kg, friction))
+        self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
         self.dt_s = control_period_s
         self.substeps = max(1, round(control_period_s / self.scene.timestep_s))
         self.loop = ControlLoop(
@@ -132,4 +162,6 @@ class Lockstep:
             trace.estimate_rotation_G.append(pose.rotation.copy())
             trace.twist_qp.append(diag.twist.copy() if diag is not None else np.zeros(6))
             trace.status.append(diag.status if diag is not None else "no command")
+            trace.configuration.append(self.controller.active)
+            trace.settled.append(self.controller.active == self.controller.goal)
         return trace
