@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "view": ("rollerctl.commands.view", "the hand live in a browser, with a control panel"),
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
+    "evaluate": ("rollerctl.commands.evaluate", "lockstep matrix: balls × motions, transitions"),
 }
 
 
