@@ -18,11 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rollerctl.contact import Sphere, contacts, pose_from_position
+from rollerctl.contact import Contact, Sphere, contacts, pose_from_position
 from rollerctl.exceptions import NoContactSolution, UnknownConfiguration
 from rollerctl.grasp import ContactType
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel, index_of
-from rollerctl.params import FINGERS, NOMINAL_SPHERE, joint_name
+from rollerctl.params import FINGERS, JOINT_NAMES, NOMINAL_SPHERE, joint_name
 
 #: The manipulation configurations of the paper's Table II (``x`` = finger not used); the
 #: wire protocol's ``cmd/mode`` accepts exactly these names.
@@ -142,19 +142,34 @@ class NominalRule:
 
     Unknowns: ``y``, ``z`` (object centre in G; x = 0 always), ``p12`` (proximal angle of
     fingers 1 and 2, mirrored), ``p3`` (finger 3). Conditions: ``gap1``/``gap3`` (contact),
-    ``axial1``/``axial3`` (contact at the roller's mid-length).
+    ``axial1``/``axial3`` (contact at the roller's mid-length), ``normal1y``/``normal3z``…
+    (a component of that finger's contact normal in G, equal to a target).
+
+    The fixed values hold at the nominal ball. A sphere of another radius gets the
+    *similar* grasp: the values in ``similar`` are freed and the normal components in
+    ``keep`` (one per freed value) keep the values they have at the nominal ball. The
+    grasp then carries the load the same way at every size (the same elevation of the
+    contacts above the rollers' line, the same angle of contacts 1 and 2 off the X axis in
+    VVH), instead of the nominal ball's finger angles, between which a ball below 26 mm
+    falls.
     """
 
     free: tuple[str, ...]
     conditions: tuple[str, ...]
     fixed: dict[str, float] = field(default_factory=dict)
+    similar: tuple[str, ...] = ()
+    keep: tuple[str, ...] = ()
 
 
 _DEG = math.pi / 180.0
 NOMINAL_RULES: dict[str, NominalRule] = {
     # Ball just above two horizontal rollers (Eq. 4, + sign), fingers closed to 3°: the
-    # contacts are nearly horizontal, far from the singular T_Z of a ball sitting on top.
-    "HHx": NominalRule(("z",), ("gap1",), {"y": 0.0, "p12": 3 * _DEG}),
+    # contacts are 27° above the rollers' line, far from the singular T_Z of a ball sitting
+    # on top. Other sizes: the same contact elevation (a 20 mm ball needs the fingers closed
+    # further, a 45 mm ball opened).
+    "HHx": NominalRule(
+        ("z",), ("gap1",), {"y": 0.0, "p12": 3 * _DEG}, similar=("p12",), keep=("normal1z",)
+    ),
     # Ball centre on both pivot axes: contact at mid-roller for every pivot angle.
     "VVx": NominalRule(("z", "p12"), ("gap1", "axial1"), {"y": 0.0}),
     "PPx": NominalRule(("z", "p12"), ("gap1", "axial1"), {"y": 0.0}),
@@ -162,13 +177,29 @@ NOMINAL_RULES: dict[str, NominalRule] = {
     # and 2 lie off the X axis (the effective radius of the R_X rolling) and their normals
     # push the ball toward finger 3, which pushes back: on the −Y side every contact would
     # push the ball out of the hand.
-    "VVH": NominalRule(("z", "p12", "p3"), ("gap1", "gap3", "axial1"), {"y": 0.006}),
+    # Other sizes: the same angle of contacts 1 and 2 off the X axis (y scales with R + r).
+    "VVH": NominalRule(
+        ("z", "p12", "p3"),
+        ("gap1", "gap3", "axial1"),
+        {"y": 0.006},
+        similar=("y",),
+        keep=("normal1y",),
+    ),
     "VVV": NominalRule(("y", "z", "p12", "p3"), ("gap1", "gap3", "axial1", "axial3")),
     # Ball resting on three horizontal rollers, its centre inside the triangle of contacts
     # (4 mm toward finger 3 from the rollers 1-2 line), fingers nearly open: contacts low on
     # the ball are close to the singular T_Z.
-    "HHH": NominalRule(("z", "p12"), ("gap1", "gap3"), {"y": 0.004, "p3": 1 * _DEG}),
+    # Other sizes: the same elevation of contacts 1 and 2, finger 3 closing onto the ball
+    # (its contact then stays within 2° of its nominal elevation from 20 to 45 mm).
+    "HHH": NominalRule(
+        ("z", "p12"),
+        ("gap1", "gap3"),
+        {"y": 0.004, "p3": 1 * _DEG},
+        similar=("p3",),
+        keep=("normal1z",),
+    ),
 }
+
 _START = {"y": 0.01, "z": 0.09, "p12": 2 * _DEG, "p3": 5 * _DEG}
 
 
@@ -185,8 +216,6 @@ class Grasp:
     @property
     def q_by_name(self) -> dict[str, float]:
         """Joint angles by wire name."""
-        from rollerctl.params import JOINT_NAMES
-
         return {n: float(v) for n, v in zip(JOINT_NAMES, self.q, strict=True)}
 
 
@@ -207,15 +236,59 @@ def nominal_grasp(
 ) -> Grasp:
     """The nominal grasp of a sphere of ``radius`` [m] in configuration ``name``.
 
-    Solved by Gauss-Newton on the rule's unknowns (finite-difference Jacobian), to a
-    residual below 1e-12 m. Unused fingers are opened to their lower proximal limit.
+    At the nominal ball, the rule's fixed values; at another radius, the similar grasp
+    (:class:`NominalRule`). Solved by Gauss-Newton on the rule's unknowns
+    (finite-difference Jacobian), to a residual below 1e-12. Unused fingers are opened to
+    their lower proximal limit.
 
     Raises:
         UnknownConfiguration: ``name`` is not one of :data:`MODES`.
         NoContactSolution: the sphere cannot be held in that configuration.
     """
     rule = NOMINAL_RULES[configuration(name).name]
-    return nominal_grasp_with(name, radius, model, rule.free, rule.conditions, rule.fixed)
+    if not rule.similar or radius == NOMINAL_SPHERE.radius:
+        return nominal_grasp_with(name, radius, model, rule.free, rule.conditions, rule.fixed)
+    model = model or HandModel()
+    reference = nominal_grasp(name, NOMINAL_SPHERE.radius, model)
+    fixed = {k: v for k, v in rule.fixed.items() if k not in rule.similar}
+    start = {k: rule.fixed[k] for k in rule.similar}
+    targets = {k: _condition_value(k, reference, model) for k in rule.keep}
+    return nominal_grasp_with(
+        name,
+        radius,
+        model,
+        rule.free + rule.similar,
+        rule.conditions + rule.keep,
+        fixed,
+        targets=targets,
+        start=start,
+    )
+
+
+_AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+def _condition(cond: str, c: Contact) -> float:
+    """The value of a condition at one contact (its finger is the name's digit)."""
+    if cond.startswith("gap"):
+        return c.gap_m
+    if cond.startswith("axial"):
+        return c.axial_m
+    if cond.startswith("normal"):
+        return float(c.normal_G[_AXIS[cond[-1]]])
+    raise ValueError(f"unknown nominal-grasp condition {cond!r}")
+
+
+def _finger_of(cond: str) -> int:
+    return int(cond[6] if cond.startswith("normal") else cond[-1])
+
+
+def _condition_value(cond: str, grasp: Grasp, model: HandModel) -> float:
+    """The value of ``cond`` in ``grasp`` (the target a similar grasp keeps)."""
+    finger = _finger_of(cond)
+    pose = pose_from_position(grasp.object_position_G)
+    c = contacts(model, grasp.q, Sphere(grasp.radius_m), pose, fingers=(finger,))[finger]
+    return _condition(cond, c)
 
 
 def nominal_grasp_with(
@@ -225,13 +298,21 @@ def nominal_grasp_with(
     free: tuple[str, ...],
     conditions: tuple[str, ...],
     fixed: dict[str, float],
+    targets: dict[str, float] | None = None,
+    start: dict[str, float] | None = None,
 ) -> Grasp:
-    """A grasp in configuration ``name`` pinned down by an explicit rule (see NominalRule)."""
+    """A grasp in configuration ``name`` pinned down by an explicit rule (see NominalRule).
+
+    ``targets``: the value each condition must take (default 0); ``start``: initial values
+    of some free unknowns (default :data:`_START`).
+    """
     config = configuration(name)
     rule = NominalRule(free, conditions, fixed)
+    targets = targets or {}
     model = model or HandModel()
     shape = Sphere(radius)
     values = dict(_START)
+    values.update(start or {})
     values.update(rule.fixed)
 
     def residual(x: np.ndarray) -> np.ndarray:
@@ -240,12 +321,9 @@ def nominal_grasp_with(
         theta = _theta_from(v, config)
         pose = pose_from_position(np.array([0.0, v["y"], v["z"]]))
         cs = contacts(model, theta, shape, pose, fingers=(1, 3))
-        out = []
-        for cond in rule.conditions:
-            finger = int(cond[-1])
-            c = cs[finger]
-            out.append(c.gap_m if cond.startswith("gap") else c.axial_m)
-        return np.array(out)
+        return np.array(
+            [_condition(k, cs[_finger_of(k)]) - targets.get(k, 0.0) for k in rule.conditions]
+        )
 
     x = np.array([values[k] for k in rule.free])
     for _ in range(100):
@@ -268,8 +346,16 @@ def nominal_grasp_with(
         theta[index_of(joint_name("proximal", i))] = model.lower_rad[
             index_of(joint_name("proximal", i))
         ]
-    if not np.all((theta >= model.lower_rad - 1e-12) & (theta <= model.upper_rad + 1e-12)):
-        raise NoContactSolution(config.used[0], 0.0, f"{name} grasp outside the joint limits")
+    outside = np.flatnonzero((theta < model.lower_rad - 1e-12) | (theta > model.upper_rad + 1e-12))
+    if outside.size:
+        k = int(outside[0])
+        raise NoContactSolution(
+            int(JOINT_NAMES[k].rsplit("_", 1)[1]),
+            0.0,
+            f"{name} grasp outside the joint limits: {JOINT_NAMES[k]} at "
+            f"{math.degrees(theta[k]):.1f}° (range {math.degrees(model.lower_rad[k]):.0f}° to "
+            f"{math.degrees(model.upper_rad[k]):.0f}°)",
+        )
     return Grasp(
         configuration=name,
         q=theta,

@@ -27,6 +27,19 @@ class NoContactSolution(ContactError):
         )
 
 
+class NoGrasp(ContactError):
+    """An object that some configurations cannot hold; ``failures`` says why, per name."""
+
+    def __init__(self, radius_m: float, failures: dict[str, str]) -> None:
+        self.radius_m = radius_m
+        self.failures = failures
+        reasons = "; ".join(f"{name}: {why}" for name, why in failures.items())
+        super().__init__(
+            f"no grasp of a sphere of radius {radius_m * 1e3:g} mm in "
+            f"{', '.join(failures)} ({reasons})"
+        )
+
+
 class UnknownConfiguration(RollerctlError):
     """A configuration name that is not one of Table II's."""
 

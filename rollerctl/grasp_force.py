@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rollerctl.contact import Contact, Sphere, contacts, pose_from_position
-from rollerctl.exceptions import SolverError
+from rollerctl.exceptions import NoContactSolution, NoGrasp, SolverError
 from rollerctl.grasp import contact_frame, roller_point_jacobian
 from rollerctl.model import PROXIMAL_IDX, HandModel
 from rollerctl.params import FINGERS, NOMINAL_SPHERE
@@ -249,17 +249,24 @@ def grip_table(
     """Effort limits (9) per configuration at its nominal grasp (the controller's table).
 
     A configuration whose QP has no solution falls back to the rule.
+
+    Raises:
+        NoGrasp: some configurations have no nominal grasp of the sphere (all of them named).
     """
     from rollerctl.configurations import MODES
 
     out = {}
+    failures = {}
     for name in MODES:
         try:
-            out[name] = nominal_grip(
-                name, method, model, radius_m, mass_kg, friction, margin
-            ).effort
-        except SolverError:
-            out[name] = nominal_grip(
-                name, "rule", model, radius_m, mass_kg, friction, margin
-            ).effort
+            try:
+                grip = nominal_grip(name, method, model, radius_m, mass_kg, friction, margin)
+            except SolverError:
+                grip = nominal_grip(name, "rule", model, radius_m, mass_kg, friction, margin)
+        except NoContactSolution as error:
+            failures[name] = str(error)
+            continue
+        out[name] = grip.effort
+    if failures:
+        raise NoGrasp(radius_m, failures)
     return out

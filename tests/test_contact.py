@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rollerctl.configurations import MODES, configuration, nominal_grasp
+from rollerctl.configurations import MODES, NOMINAL_RULES, configuration, nominal_grasp
 from rollerctl.contact import (
     Sphere,
     contacts,
@@ -188,10 +188,13 @@ def test_solve_proximal_raises_out_of_reach(model: HandModel) -> None:
     assert info.value.residual > 0.5
 
 
+@pytest.mark.parametrize("radius_m", [0.020, R_BALL, 0.045])
 @pytest.mark.parametrize("name", MODES)
-def test_nominal_grasps_touch_on_the_side_within_limits(model: HandModel, name: str) -> None:
-    """Every configuration's nominal grasp: used fingers touch (1e-9) on the side, within limits."""
-    grasp = nominal_grasp(name, model=model)
+def test_nominal_grasps_touch_on_the_side_within_limits(
+    model: HandModel, name: str, radius_m: float
+) -> None:
+    """Every nominal grasp, 20–45 mm: used fingers touch (1e-9) on the side, within limits."""
+    grasp = nominal_grasp(name, radius_m, model=model)
     config = configuration(name)
     shape = Sphere(grasp.radius_m)
     pose = pose_from_position(grasp.object_position_G, grasp.object_orientation_xyzw)
@@ -205,3 +208,25 @@ def test_nominal_grasps_touch_on_the_side_within_limits(model: HandModel, name: 
     pivots = config.pivot_targets_rad()
     for i in config.used:
         assert grasp.q[model.fingers[i].pivot] == pivots[i]
+
+
+@pytest.mark.parametrize("radius_m", [0.020, 0.025, 0.035, 0.045])
+@pytest.mark.parametrize("name", [n for n in MODES if NOMINAL_RULES[n].similar])
+def test_similar_grasp_keeps_the_nominal_contact_directions(
+    model: HandModel, name: str, radius_m: float
+) -> None:
+    """Another size keeps the nominal ball's kept normal components; HHx closes on a small ball."""
+    rule = NOMINAL_RULES[name]
+    nominal = nominal_grasp(name, R_BALL, model)
+    other = nominal_grasp(name, radius_m, model)
+    for cond in rule.keep:
+        finger, axis = int(cond[6]), "xyz".index(cond[-1])
+        normal = {}
+        for grasp in (nominal, other):
+            pose = pose_from_position(grasp.object_position_G)
+            c = contacts(model, grasp.q, Sphere(grasp.radius_m), pose, fingers=(finger,))
+            normal[grasp.radius_m] = c[finger].normal_G[axis]
+        assert normal[radius_m] == pytest.approx(normal[R_BALL], abs=1e-9)
+    p12 = model.fingers[1].proximal
+    if "p12" in rule.similar:
+        assert (other.q[p12] > nominal.q[p12]) == (radius_m < R_BALL)

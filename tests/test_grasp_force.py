@@ -9,6 +9,7 @@ import pytest
 
 from rollerctl.configurations import MODES, configuration, nominal_grasp
 from rollerctl.control import Controller, JointState, Target
+from rollerctl.exceptions import NoGrasp
 from rollerctl.grasp_force import (
     GRAVITY_G,
     IDLE_PROXIMAL_EFFORT,
@@ -120,3 +121,21 @@ def test_fixed_effort_limits_override_the_table(model):
     g = nominal_grasp("VVV", NOMINAL_SPHERE.radius, model)
     cmd, _ = ctl.step(JointState(g.q, np.zeros(9)), Target(np.zeros(6), "VVV"), 0.001, 0.001)
     np.testing.assert_allclose(cmd.effort, fixed)
+
+
+@pytest.mark.parametrize("radius_m", [0.020, 0.045])
+def test_grip_table_exists_across_the_size_range(model, radius_m):
+    """20 and 45 mm: every configuration has a grip, within the actuator limits."""
+    table = grip_table(model, radius_m, 0.2, 0.5)
+    assert set(table) == set(MODES)
+    for effort in table.values():
+        assert np.all(effort[PROXIMAL_IDX] <= PROXIMAL.effort)
+        assert np.all(effort[PROXIMAL_IDX] >= IDLE_PROXIMAL_EFFORT)
+
+
+def test_grip_table_refuses_a_sphere_naming_every_configuration_it_cannot_hold(model):
+    """A 100 mm ball: one NoGrasp that names each configuration and the joint out of range."""
+    with pytest.raises(NoGrasp) as info:
+        grip_table(model, 0.100)
+    assert set(info.value.failures) == set(MODES)
+    assert "proximal_1 at" in str(info.value) and "100 mm" in str(info.value)
