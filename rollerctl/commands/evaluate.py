@@ -230,8 +230,7 @@ def write_heat_map(results: list[CellResult], path: Path) -> Path:
             value = None if r is None or _mark(r) else getattr(r, key)
             if value is not None:
                 grid[i, j] = value
-        colour_map = plt.get_cmap(cmap).copy()
-        colour_map.set_bad("0.8")
+        colour_map = plt.get_cmap(cmap).with_extremes(bad="0.8")
         image = ax.imshow(grid, cmap=colour_map, vmin=lo, vmax=hi, aspect="auto")
         for (i, cell), (j, ball) in itertools.product(enumerate(cells), enumerate(balls)):
             r = by_key.get((ball, cell))
