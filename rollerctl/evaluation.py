@@ -186,6 +186,7 @@ class CellResult:
     orientation_error_deg: float | None = None
     held: bool | None = None  # every used roller touches the ball at every checkpoint
     lost_fingers: list[int] = field(default_factory=list)
+    dropped: bool = False  # fewer than two rollers touch the ball at some checkpoint
     transition_s: float | None = None  # None: no transition, or not finished
     centre_move_mm: float | None = None  # during the switch
     statuses: list[str] = field(default_factory=list)  # controller statuses seen
@@ -201,7 +202,9 @@ class CellResult:
         if not self.ran:
             return [self.outcome]
         out = []
-        if self.held is False:
+        if self.dropped:
+            out.append("dropped")
+        elif self.held is False:
             out.append(f"lost finger {','.join(map(str, self.lost_fingers))}")
         if self.achieved_pct is not None and abs(self.achieved_pct - 100.0) > bounds.achieved_pct:
             out.append(f"achieved {self.achieved_pct:.0f} %")
@@ -232,9 +235,8 @@ class CellResult:
 
 
 # --------------------------------------------------------------------------- one cell
-def _lost_fingers(loop, fingers: Iterable[int]) -> list[int]:
-    touching = {c.finger for c in loop.scene.contacts() if c.distance_m < CONTACT_GAP_M}
-    return sorted(set(fingers) - touching)
+def _touching(loop) -> set[int]:
+    return {c.finger for c in loop.scene.contacts() if c.distance_m < CONTACT_GAP_M}
 
 
 def _statuses(*traces) -> list[str]:
@@ -258,9 +260,11 @@ def _checkpoint(loop, trace, config_name: str, result: CellResult) -> None:
     rot_deg = math.degrees(trace.estimate_orientation_error_rad())
     result.position_error_mm = max(result.position_error_mm or 0.0, pos_mm)
     result.orientation_error_deg = max(result.orientation_error_deg or 0.0, rot_deg)
-    lost = _lost_fingers(loop, configuration(config_name).used)
+    touching = _touching(loop)
+    lost = set(configuration(config_name).used) - touching
     result.lost_fingers = sorted({*result.lost_fingers, *lost})
     result.held = not result.lost_fingers
+    result.dropped = result.dropped or len(touching) < 2
 
 
 def _run_transition(loop, transition: Transition, result: CellResult) -> None:

@@ -122,7 +122,8 @@ def progress_line(done: int, total: int, r: CellResult) -> str:
     else:
         figures = (
             f"{_num(r.achieved_pct, '.1f')} %, {_num(r.position_error_mm, '.2f')} mm, "
-            f"{_num(r.orientation_error_deg, '.1f')}°, {'held' if r.held else 'LOST'}"
+            f"{_num(r.orientation_error_deg, '.1f')}°, "
+            f"{'held' if r.held else 'DROPPED' if r.dropped else 'LOST'}"
         )
         if r.kind == "transition":
             figures += f", switch {_num(r.transition_s, '.2f')} s"
@@ -139,7 +140,7 @@ def result_row(r: CellResult) -> str:
     """One row of a ball's table."""
     if not r.ran:
         return f"{r.cell:<10} {r.outcome}"
-    held = "yes" if r.held else "LOST"
+    held = "yes" if r.held else "DROP" if r.dropped else "LOST"
     achieved = "–" if r.achieved_pct is None else f"{r.achieved_pct:.1f} %"
     return (
         f"{r.cell:<10} {achieved:>9} {_num(r.position_error_mm, '.2f'):>7} "
@@ -180,7 +181,7 @@ def summary_matrix(results: list[CellResult]) -> str:
             elif not r.ran:
                 text = "n/c" if r.outcome.startswith("no controller") else "error"
             elif not r.held:
-                text = "lost"
+                text = "drop" if r.dropped else "lost"
             else:
                 text = _num(r.achieved_pct, ".0f") + ("*" if r.outside() else "")
             texts.append(f"{text:>{width}}")
@@ -194,7 +195,7 @@ def _mark(r: CellResult) -> str | None:
     if not r.ran:
         return "n/c" if r.outcome.startswith("no controller") else "err"
     if not r.held:
-        return "lost"
+        return "drop" if r.dropped else "lost"
     if r.kind == "transition" and r.transition_s is None:
         return "unfin."
     return None
@@ -245,7 +246,9 @@ def write_heat_map(results: list[CellResult], path: Path) -> Path:
         ax.set_yticks(range(len(cells)), cells, fontsize=6)
         fig.colorbar(image, ax=ax, shrink=0.3, pad=0.02).ax.tick_params(labelsize=6)
     fig.suptitle(
-        "rollerctl evaluate (colour scales clipped; n/c: no controller for that ball)", fontsize=8
+        "rollerctl evaluate (colour scales clipped). n/c: no controller for that ball; lost: a "
+        "used roller off the ball; drop: under two rollers on it; unfin.: switch unfinished",
+        fontsize=7,
     )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -305,7 +308,10 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(ball_tables(results))
         if len(balls) > 1:
-            print("\nachieved % (* outside a bound, lost, n/c = no controller)")
+            print(
+                "\nachieved % (* outside a bound; lost: a used roller off the ball; "
+                "drop: under two rollers on it; n/c: no controller)"
+            )
             print(summary_matrix(results))
         bad = sum(1 for r in results if r.outside())
         print(f"\n{len(results) - bad} of {len(results)} cells within bounds ({wall_s:.0f} s)")
