@@ -115,7 +115,7 @@ SAMPLE = [
 
 @pytest.mark.slow
 @pytest.mark.timeout(900)
-@pytest.mark.parametrize("ball", SAMPLE, ids=lambda b: b.label)
+@pytest.mark.parametrize("ball", SAMPLE, ids=lambda b: b.label.replace("μ", "mu").replace(" ", "-"))
 def test_every_cell_of_a_sample_ball_within_bounds(ball):
     """Every pure Table II motion and every transition meets the bounds (±5 %, 1 mm, 2°, held)."""
     results = run_matrix([ball], [*table_ii_motions(), *all_transitions()])
