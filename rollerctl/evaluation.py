@@ -116,8 +116,15 @@ class Transition:
 
     @property
     def motion(self) -> Motion:
-        """The goal configuration's motion after the switch."""
-        return parse_motion(f"{self.goal}:{TRANSITION_MOTION[self.goal]}")
+        """The goal configuration's motion after the switch.
+
+        PP×'s R_X+ turns the pivots toward H: coming from H pivots (HH×, HHH), where R_X+
+        is at the pivots' end of travel, the motion is R_X− instead.
+        """
+        motion = parse_motion(f"{self.goal}:{TRANSITION_MOTION[self.goal]}")
+        if self.goal == "PPx" and configuration(self.source).roles[1] == "H":
+            return Motion(motion.configuration, motion.axis, -motion.sign)
+        return motion
 
 
 Cell = Motion | Transition
