@@ -247,7 +247,8 @@ def _touching(loop) -> set[int]:
 
 
 def _statuses(*traces) -> list[str]:
-    return sorted({s for tr in traces for s in tr.status})
+    """The statuses seen, each without its figures ("fault: finger 3 lost the object")."""
+    return sorted({s.split(" (")[0] for tr in traces for s in tr.status})
 
 
 def _run_motion(loop, motion: Motion, result: CellResult) -> None:
