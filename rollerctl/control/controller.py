@@ -34,6 +34,7 @@ from rollerctl.control.transition import TransitionProgress
 from rollerctl.control.yielding import Yielding
 from rollerctl.estimation import fit_centre
 from rollerctl.exceptions import ContactError
+from rollerctl.grasp_force import grip_table
 from rollerctl.linalg import clamp
 from rollerctl.model import PROXIMAL_IDX, HandModel
 from rollerctl.odometry import Odometry
@@ -93,8 +94,6 @@ class Controller:
         elif grip is not None:
             self.grip = GripTable(grip)
         else:
-            from rollerctl.grasp_force import grip_table
-
             self.grip = GripTable(
                 grip_table(self.model, radius, object_mass_kg, friction, grip_margin)
             )

@@ -7,12 +7,12 @@ solve that fails is retried once on a freshly set-up workspace.
 
 from __future__ import annotations
 
+import daqp
 import numpy as np
 
 from rollerctl.control.context import N_X
 from rollerctl.control.problem import QPProblem
 from rollerctl.control.solvers.base import QPSolver, Solution
-from rollerctl.exceptions import MissingOptionalDependency
 
 __all__ = ["DaqpActiveSet"]
 
@@ -33,12 +33,6 @@ class DaqpActiveSet(QPSolver):
     name = "daqp"
 
     def __init__(self, primal_tol: float, max_iter: int) -> None:
-        try:
-            import daqp
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise MissingOptionalDependency(
-                "the daqp solver backend needs daqp: pip install daqp"
-            ) from exc
         self._daqp = daqp
         self.primal_tol, self.max_iter = primal_tol, max_iter
         self._models: dict[int, object] = {}

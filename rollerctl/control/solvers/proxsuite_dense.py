@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from proxsuite import proxqp
 
 from rollerctl.control.context import N_X
 from rollerctl.control.problem import QPProblem
@@ -21,8 +22,6 @@ class ProxsuiteDense(QPSolver):
     name = "proxsuite"
 
     def __init__(self, eps_abs: float, max_iter: int) -> None:
-        from proxsuite import proxqp
-
         self._proxqp = proxqp
         self.eps_abs, self.max_iter = eps_abs, max_iter
         self._workspaces: dict[int, tuple[object, list[bool]]] = {}  # rows -> (QP, [warm])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import qpsolvers
 
 from rollerctl.control.problem import QPProblem
 from rollerctl.control.solvers.base import QPSolver, Solution
@@ -19,8 +20,6 @@ def solve_reference(
     Raises:
         SolverError: the solver found no solution.
     """
-    import qpsolvers
-
     has_rows = problem.A.size > 0
     x = qpsolvers.solve_qp(
         problem.H,
