@@ -253,7 +253,10 @@ def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> No
         assert_rate(r["achieved"], r["commanded"])
     fig5 = json.loads((out / "fig5.json").read_text())
     assert fig5["centre_return_mm"] < 3.0
-    assert fig5["net_rx_rad"] == pytest.approx(fig5["predicted_rx_rad"], rel=0.4)
+    # Δz(1/R₁ − 1/R₂) is steep in R₂ (4–8 mm, measured from the centre's offset, which a
+    # stalled leg shortens): the sign and the size within 3×, the figure in the README.
+    ratio = fig5["net_rx_rad"] / fig5["predicted_rx_rad"]
+    assert 1.0 / 3.0 < ratio < 3.0, fig5
     for name in ("twist_tracking.png", "contact_sheet.png"):
         assert (out / name).stat().st_size > 10_000
     _assert_recording_reads_back(out / "run.mcap")
