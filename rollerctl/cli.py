@@ -5,6 +5,9 @@ from __future__ import annotations
 import importlib
 import sys
 
+from rollerctl import __version__
+from rollerctl.exceptions import RollerctlError, UsageError
+
 # name -> (module exposing ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("rollerctl.commands.demo", "headless demo: sim + controller + scripted manipulation"),
@@ -24,23 +27,44 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def _usage() -> str:
-    lines = ["usage: rollerctl COMMAND [options]   (rollerctl COMMAND --help for each)", ""]
+    lines = [
+        "usage: rollerctl [--version] COMMAND [options]   (rollerctl COMMAND --help for each)",
+        "",
+    ]
     lines += [f"  {name:<11} {text}" for name, (_, text) in COMMANDS.items()]
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Dispatch ``rollerctl COMMAND ...`` to ``COMMAND``'s module."""
+    """Dispatch ``rollerctl COMMAND ...`` to ``COMMAND``'s module.
+
+    A :class:`~rollerctl.exceptions.UsageError` that a command lets out (a bad endpoint, an
+    unreadable config file) becomes one line on stderr and exit code 2; any other
+    :class:`~rollerctl.exceptions.RollerctlError` (an endpoint that cannot be reached, a
+    missing optional dependency) one line and exit code 1; Ctrl-C exit code 130.
+    """
     args = sys.argv[1:] if argv is None else argv
     if not args or args[0] in ("-h", "--help", "help"):
         print(_usage())
+        return 0
+    if args[0] in ("-V", "--version"):
+        print(f"rollerctl {__version__}")
         return 0
     name, rest = args[0], args[1:]
     if name not in COMMANDS:
         print(f"rollerctl: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    module = importlib.import_module(COMMANDS[name][0])
-    return int(module.main(rest) or 0)
+    try:
+        module = importlib.import_module(COMMANDS[name][0])
+        return int(module.main(rest) or 0)
+    except UsageError as error:
+        print(f"rollerctl {name}: error: {error}", file=sys.stderr)
+        return 2
+    except RollerctlError as error:
+        print(f"rollerctl {name}: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
 
 
 if __name__ == "__main__":

@@ -7,6 +7,10 @@ class RollerctlError(Exception):
     """Base class of every error rollerctl raises on purpose."""
 
 
+class UsageError(RollerctlError):
+    """A user error (a bad flag, endpoint or file): one line on stderr and exit code 2."""
+
+
 class MissingOptionalDependency(RollerctlError):
     """An optional heavy dependency is not installed; the message says how to install it."""
 

@@ -7,13 +7,21 @@ on the command line or in code must be loopback (``127.0.0.0/8``, ``::1``, ``loc
 or unix sockets; other interfaces only come from an explicit ``--zenoh-config`` file (the
 operator's choice, e.g. ``deploy/``). Multicast scouting is forced off even then.
 
+With no endpoint and no config file, processes meet at :data:`DEFAULT_ENDPOINT`
+(``tcp/127.0.0.1:7457``, or ``$ROLLERCTL_ENDPOINT``): the first one listens there, the
+others connect to it (:class:`DefaultEndpoint`, docs/protocol.md). Every opened session
+logs the endpoints it listens on (as bound) and connects to.
+
 Public API:
 
 - ``add_zenoh_arguments(parser)``: ``--connect EP`` / ``--listen EP`` (repeatable),
-  ``--zenoh-config FILE``, ``--prefix P`` (default :data:`DEFAULT_PREFIX`).
-- ``make_config(connect=(), listen=(), config_file=None) -> zenoh.Config``;
-  ``config_from_args(args)``; ``open_session(config) -> zenoh.Session``.
-  Raises :class:`NetworkPolicyError` for a non-loopback endpoint.
+  ``--wait-connect``, ``--zenoh-config FILE`` (default ``$ZENOH_CONFIG``), ``--prefix P``
+  (default :data:`DEFAULT_PREFIX`).
+- ``make_config(connect=(), listen=(), config_file=None, connect_timeout_s=None)``;
+  ``config_from_args(args) -> zenoh.Config | DefaultEndpoint``;
+  ``open_session(config) -> zenoh.Session`` (raises :class:`ConnectError`).
+  Raises :class:`NetworkPolicyError` for a non-loopback endpoint,
+  :class:`ZenohConfigError` for an unreadable config file.
 - ``Keys(prefix)``: every key expression (``cmd_twist``, ``cmd_mode``, ``cmd_joints``,
   ``state_joints``, ``state_object``, ``sim_object``, ``state_object_measured``,
   ``status(component)``, ``alive(component)``, ``status_all``, ``alive_all``).
@@ -49,21 +57,31 @@ import argparse
 import ipaddress
 import json
 import logging
+import os
 import signal
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from types import FrameType
 from typing import Any, Generic, TypeVar
 
 import msgspec
 import zenoh
 
-from rollerctl.exceptions import RollerctlError, ValidationError
+from rollerctl.exceptions import RollerctlError, UsageError, ValidationError
 from rollerctl.messages import STAMP_WINDOWS, RejectCounter, Status, decode, encode
 
 DEFAULT_PREFIX = "rollerctl/hand0"
 DEFAULT_LISTEN = "tcp/127.0.0.1:0"
+#: Where processes started with no endpoint meet (docs/protocol.md, "A default loopback
+#: endpoint"): not Zenoh's 7447, which a co-located zenohd or ROS 2 rmw_zenohd router holds.
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7457"
+ENDPOINT_ENV = "ROLLERCTL_ENDPOINT"  # overrides DEFAULT_ENDPOINT (loopback only)
+CONFIG_ENV = "ZENOH_CONFIG"  # a zenoh config file, as --zenoh-config
+CONNECT_TIMEOUT_S = 3.0  # [s] a --connect endpoint not reached by then fails the process
+DEFAULT_ENDPOINT_TRIES = 3  # listen-else-join rounds on the default endpoint
+_CONNECT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
 STATUS_PERIOD_S = 0.5  # [s] status publication period (~2 Hz)
 _LOCAL_PROTOCOLS = frozenset({"unixsock-stream", "unixpipe", "vsock"})
 _KEY_FORBIDDEN = frozenset("*$#?@ ")
@@ -76,8 +94,16 @@ M = TypeVar("M", bound=msgspec.Struct)
 Check = Callable[[M, str, float], "tuple[str, str] | None"]
 
 
-class NetworkPolicyError(RollerctlError):
+class NetworkPolicyError(UsageError):
     """An endpoint or configuration that the network rules of DESIGN.md forbid."""
+
+
+class ZenohConfigError(UsageError):
+    """A zenoh config file that cannot be read or parsed."""
+
+
+class ConnectError(RollerctlError):
+    """The session could not reach the endpoints it was told to connect to."""
 
 
 class NotAliveError(RollerctlError, TimeoutError):
@@ -101,14 +127,19 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     Returns:
         The same parser.
     """
-    group = parser.add_argument_group("zenoh")
+    group = parser.add_argument_group(
+        "zenoh",
+        f"With none of --connect, --listen, --zenoh-config (nor ${CONFIG_ENV}), the process "
+        f"meets the others at the default endpoint {DEFAULT_ENDPOINT} (${ENDPOINT_ENV} "
+        "overrides it): the first process listens there, the others connect to it.",
+    )
     group.add_argument(
         "--connect",
         "-e",
         action="append",
         default=[],
         metavar="ENDPOINT",
-        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable, loopback only)",
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7457 (repeatable, loopback only)",
     )
     group.add_argument(
         "--listen",
@@ -119,10 +150,17 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
         help=f"endpoint to listen on (repeatable, loopback only; default {DEFAULT_LISTEN})",
     )
     group.add_argument(
+        "--wait-connect",
+        action="store_true",
+        help=f"keep retrying a --connect endpoint that cannot be reached (default: fail after "
+        f"{CONNECT_TIMEOUT_S:g} s)",
+    )
+    group.add_argument(
         "--zenoh-config",
         default=None,
         metavar="FILE",
-        help="zenoh JSON5 config file (the only way to use non-loopback interfaces)",
+        help=f"zenoh JSON5 config file (default ${CONFIG_ENV}; the only way to use "
+        "non-loopback interfaces)",
     )
     group.add_argument(
         "--prefix",
@@ -167,6 +205,15 @@ def check_loopback(endpoint: str) -> str:
     return endpoint
 
 
+def default_endpoint() -> str:
+    """The default meeting endpoint: ``$ROLLERCTL_ENDPOINT`` or :data:`DEFAULT_ENDPOINT`.
+
+    Raises:
+        NetworkPolicyError: ``$ROLLERCTL_ENDPOINT`` is not a loopback endpoint.
+    """
+    return check_loopback(os.environ.get(ENDPOINT_ENV) or DEFAULT_ENDPOINT)
+
+
 def _endpoint_list(config: zenoh.Config, key: str) -> list[str] | None:
     try:
         value = json.loads(config.get_json(key))
@@ -179,6 +226,7 @@ def make_config(
     connect: Sequence[str] = (),
     listen: Sequence[str] = (),
     config_file: str | None = None,
+    connect_timeout_s: float | None = None,
 ) -> zenoh.Config:
     """Build a session configuration that obeys the network rules.
 
@@ -188,18 +236,29 @@ def make_config(
             the config file lists none.
         config_file: Optional zenoh JSON5 file; its endpoints may be non-loopback. Its
             mode and endpoints are kept; multicast scouting is forced off.
+        connect_timeout_s: With ``connect`` endpoints: opening the session fails (a
+            ``zenoh.ZError``) if they cannot all be reached within this time. None: the
+            session opens at once and keeps retrying them in the background.
 
     Returns:
         The configuration.
 
     Raises:
         NetworkPolicyError: A non-loopback endpoint in ``connect`` or ``listen``.
+        ZenohConfigError: The config file cannot be read or parsed.
     """
     connect = [check_loopback(e) for e in connect]
     listen = [check_loopback(e) for e in listen]
-    config = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
-    if not config_file:
+    if config_file:
+        try:
+            config = zenoh.Config.from_file(config_file)
+        except zenoh.ZError as error:
+            first_line = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise ZenohConfigError(f"zenoh config {config_file}: {first_line}") from None
+    else:
+        config = zenoh.Config()
         config.insert_json5("mode", json.dumps("peer"))
+        config.insert_json5("adminspace/enabled", "true")  # read back the bound endpoints
     file_listen = _endpoint_list(config, "listen/endpoints") if config_file else []
     file_connect = _endpoint_list(config, "connect/endpoints") if config_file else []
     if listen or file_listen == []:
@@ -208,23 +267,152 @@ def make_config(
         config.insert_json5("listen/endpoints", json.dumps(listen))
     if connect or file_connect == []:
         config.insert_json5("connect/endpoints", json.dumps((file_connect or []) + connect))
+    if connect and connect_timeout_s is not None:
+        config.insert_json5("connect/timeout_ms", str(round(connect_timeout_s * 1000)))
+        config.insert_json5("connect/exit_on_failure", "true")
+        config.insert_json5("connect/retry", json.dumps(_CONNECT_RETRY))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("scouting/gossip/enabled", "true")
     return config
 
 
-def config_from_args(args: argparse.Namespace) -> zenoh.Config:
-    """:func:`make_config` from the flags of :func:`add_zenoh_arguments`."""
+@dataclass(frozen=True)
+class DefaultEndpoint:
+    """The session plan when no endpoint is given: meet the others at one fixed endpoint.
+
+    :func:`open_session` first listens on ``endpoint`` (the first process on the machine
+    becomes the meeting point); if another process already holds it, the session listens
+    on ``tcp/127.0.0.1:0`` and connects to it instead (gossip then links every pair of
+    processes directly, so they keep talking if the first one exits, and reconnect to
+    whichever process listens there next).
+    """
+
+    endpoint: str
+
+    def listener(self) -> zenoh.Config:
+        """The configuration of the process that holds the endpoint."""
+        return make_config(listen=[self.endpoint])
+
+    def joiner(self) -> zenoh.Config:
+        """The configuration of a process that joins the one holding the endpoint."""
+        return make_config(connect=[self.endpoint], connect_timeout_s=CONNECT_TIMEOUT_S)
+
+
+#: What :func:`open_session` takes: a configuration, or the default-endpoint plan.
+SessionConfig = zenoh.Config | DefaultEndpoint
+
+
+def config_from_args(args: argparse.Namespace) -> SessionConfig:
+    """The session plan of the flags of :func:`add_zenoh_arguments`.
+
+    ``--zenoh-config`` (else ``$ZENOH_CONFIG``) gives the file; with no endpoint and no
+    file, the :class:`DefaultEndpoint` plan. Command-line ``--connect`` endpoints must be
+    reachable within :data:`CONNECT_TIMEOUT_S` unless ``--wait-connect``.
+
+    Raises:
+        NetworkPolicyError: A non-loopback endpoint.
+        ZenohConfigError: An unreadable config file.
+    """
+    connect = list(getattr(args, "connect", None) or ())
+    listen = list(getattr(args, "listen", None) or ())
+    config_file = getattr(args, "zenoh_config", None) or os.environ.get(CONFIG_ENV) or None
+    if not (connect or listen or config_file):
+        return DefaultEndpoint(default_endpoint())
+    wait = bool(getattr(args, "wait_connect", False))
     return make_config(
-        connect=getattr(args, "connect", None) or (),
-        listen=getattr(args, "listen", None) or (),
-        config_file=getattr(args, "zenoh_config", None),
+        connect=connect,
+        listen=listen,
+        config_file=config_file,
+        connect_timeout_s=None if wait else CONNECT_TIMEOUT_S,
     )
 
 
-def open_session(config: zenoh.Config) -> zenoh.Session:
-    """Open a Zenoh session with a configuration from :func:`make_config`."""
-    return zenoh.open(config)
+def open_session(config: SessionConfig) -> zenoh.Session:
+    """Open a Zenoh session and log the endpoints it listens on and connects to.
+
+    Args:
+        config: A configuration from :func:`make_config`, or a :class:`DefaultEndpoint`.
+
+    Raises:
+        ConnectError: A connect endpoint could not be reached in time, or the default
+            endpoint is held by something that does not answer as Zenoh.
+    """
+    if isinstance(config, DefaultEndpoint):
+        return _open_default(config)
+    try:
+        session = zenoh.open(config)
+    except zenoh.ZError as error:
+        connect = _endpoint_list(config, "connect/endpoints") or []
+        listen = _endpoint_list(config, "listen/endpoints") or []
+        hint = " Is the process at the other end running? --wait-connect keeps retrying."
+        raise ConnectError(
+            f"cannot open the Zenoh session: {_first_line(error)} (listen "
+            f"{', '.join(listen) or '-'}; connect {', '.join(connect) or '-'})."
+            + (hint if connect else "")
+        ) from None
+    _log_endpoints(session, config)
+    return session
+
+
+def _open_default(plan: DefaultEndpoint) -> zenoh.Session:
+    """Listen on the default endpoint, or join the process that does (a few tries)."""
+    errors: list[str] = []
+    for _ in range(DEFAULT_ENDPOINT_TRIES):
+        try:
+            session = zenoh.open(plan.listener())
+        except zenoh.ZError as error:  # held by another process: join it
+            errors.append(_first_line(error))
+        else:
+            log.info("zenoh: listening on the default endpoint %s", plan.endpoint)
+            return session
+        config = plan.joiner()
+        try:
+            session = zenoh.open(config)
+        except zenoh.ZError as error:  # its holder just exited, or it is not Zenoh
+            errors.append(_first_line(error))
+            continue
+        _log_endpoints(session, config, "joined the default endpoint; ")
+        return session
+    raise ConnectError(
+        f"the default endpoint {plan.endpoint} can neither be listened on nor joined "
+        f"({'; '.join(errors[-2:])}). Another program may hold the port: set "
+        f"{ENDPOINT_ENV}=tcp/127.0.0.1:PORT for every process, or pass --listen/--connect."
+    )
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0].split(" at /", 1)[0] if text else type(error).__name__
+
+
+def bound_endpoints(session: zenoh.Session) -> list[str]:
+    """The locators the session listens on, as bound (a ``:0`` port resolved).
+
+    Read from the session's own admin space (``@/<zid>/peer``); empty if the admin space
+    is off (a config file that does not enable it).
+    """
+    zid = str(session.info.zid())
+    for reply in session.get(f"@/{zid}/*", timeout=1.0):
+        if reply.ok is None:
+            continue
+        try:
+            info = json.loads(reply.ok.payload.to_bytes())
+        except (ValueError, UnicodeDecodeError):
+            continue  # metrics and graphs are not JSON
+        if isinstance(info, dict) and isinstance(info.get("locators"), list):
+            return [str(locator) for locator in info["locators"]]
+    return []
+
+
+def _log_endpoints(session: zenoh.Session, config: zenoh.Config, what: str = "") -> None:
+    listening = bound_endpoints(session) or _endpoint_list(config, "listen/endpoints") or []
+    connect = _endpoint_list(config, "connect/endpoints") or []
+    log.info(
+        "zenoh: %slistening on %s; connecting to %s",
+        what,
+        ", ".join(listening) or "-",
+        ", ".join(connect) or "-",
+    )
 
 
 # --------------------------------------------------------------------------- keys
@@ -500,14 +688,20 @@ def alive_components(session: zenoh.Session, keys: Keys, timeout_s: float = 1.0)
     return alive
 
 
-def token_up(config: zenoh.Config, key: str, wait_s: float = 0.5) -> bool:
+def token_up(config: SessionConfig, key: str, wait_s: float = 0.5) -> bool:
     """Whether a liveliness token on ``key`` is up, seen from a short-lived session.
 
     For a process that must not start beside another one (a second controller under the
-    same prefix): opens a session with ``config``, watches ``key`` with history for up to
-    ``wait_s`` (time for the links and gossip to come up) and closes it.
+    same prefix): opens a session with ``config`` (the :class:`DefaultEndpoint` plan: one
+    that joins the default endpoint, whoever holds it), watches ``key`` with history for up
+    to ``wait_s`` (time for the links and gossip to come up) and closes it.
+
+    Raises:
+        ConnectError: A connect endpoint could not be reached in time.
     """
     seen = threading.Event()
+    if isinstance(config, DefaultEndpoint):
+        config = make_config(connect=[config.endpoint])  # nobody holds it: nothing is up
     # the probe must not take the process's own listening port
     config.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
 
@@ -515,7 +709,15 @@ def token_up(config: zenoh.Config, key: str, wait_s: float = 0.5) -> bool:
         if sample.kind == zenoh.SampleKind.PUT:
             seen.set()
 
-    with zenoh.open(config) as session:
+    try:
+        session = zenoh.open(config)
+    except zenoh.ZError as error:
+        connect = ", ".join(_endpoint_list(config, "connect/endpoints") or []) or "-"
+        raise ConnectError(
+            f"cannot open the Zenoh session: {_first_line(error)} (connect {connect}). Is the "
+            "process at the other end running? --wait-connect keeps retrying."
+        ) from None
+    with session:
         subscriber = session.liveliness().declare_subscriber(key, on_token, history=True)
         try:
             return seen.wait(wait_s)
@@ -595,7 +797,7 @@ class Node:
     def __init__(
         self,
         component: str,
-        config: zenoh.Config,
+        config: SessionConfig,
         prefix: str = DEFAULT_PREFIX,
         status_provider: StatusProvider | None = None,
         status_period_s: float = STATUS_PERIOD_S,
@@ -620,7 +822,7 @@ class Node:
     # -- lifecycle
 
     def __enter__(self) -> Node:
-        self.session = zenoh.open(self.config)
+        self.session = open_session(self.config)
         try:
             self._token = self.session.liveliness().declare_token(self.keys.alive(self.component))
             self._status_pub = MessagePublisher(self.session, self.keys.status(self.component))

@@ -317,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
+    session_config = config_from_args(args)
     try:
         config = load_config(args.config)
     except ConfigError as error:
@@ -339,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
             counters.update(driver.counters())
         return Status(component="bridge", state=state, detail=detail, counters=counters)
 
-    with Node("bridge", config_from_args(args), args.prefix, status_provider=status) as node:
+    with Node("bridge", session_config, args.prefix, status_provider=status) as node:
         return run(config, node, loop)
 
 

@@ -22,10 +22,12 @@ import time
 
 import numpy as np
 
+from rollerctl.arguments import positive_float
 from rollerctl.configurations import MODES
 from rollerctl.configurations import TWIST_AXES as AXES
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller
+from rollerctl.exceptions import ContactError, UsageError
 from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointState, ModeCommand, ObjectState, Status, Twist
 from rollerctl.model import HandModel
@@ -42,16 +44,28 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``rollerctl controller`` argument parser."""
     p = argparse.ArgumentParser(prog="rollerctl controller", description=__doc__.split("\n")[0])
     p.add_argument("--object", choices=["sphere"], default="sphere", help="object held")
-    p.add_argument("--radius", type=float, default=NOMINAL_SPHERE.radius, help="sphere R [m]")
-    p.add_argument("--mass", type=float, default=NOMINAL_SPHERE.mass_kg, help="object mass [kg]")
-    p.add_argument("--mode", choices=MODES, default="VVV", help="initial configuration")
-    p.add_argument("--rate", type=float, default=500.0, help="control rate [Hz]")
-    p.add_argument("--object-rate", type=float, default=100.0, help="state/object rate [Hz]")
     p.add_argument(
-        "--twist-timeout", type=float, default=0.2, help="stale cmd/twist after [s] → zero twist"
+        "--radius", type=positive_float, default=NOMINAL_SPHERE.radius, help="sphere R [m]"
     )
     p.add_argument(
-        "--state-timeout", type=float, default=0.1, help="stale state/joints after [s] → hold"
+        "--mass", type=positive_float, default=NOMINAL_SPHERE.mass_kg, help="object mass [kg]"
+    )
+    p.add_argument("--mode", choices=MODES, default="VVV", help="initial configuration")
+    p.add_argument("--rate", type=positive_float, default=500.0, help="control rate [Hz]")
+    p.add_argument(
+        "--object-rate", type=positive_float, default=100.0, help="state/object rate [Hz]"
+    )
+    p.add_argument(
+        "--twist-timeout",
+        type=positive_float,
+        default=0.2,
+        help="stale cmd/twist after [s] → zero twist",
+    )
+    p.add_argument(
+        "--state-timeout",
+        type=positive_float,
+        default=0.1,
+        help="stale state/joints after [s] → hold",
     )
     p.add_argument(
         "--use-measured-pose",
@@ -59,11 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="correct the odometry with state/object_measured when it is fresh",
     )
     p.add_argument(
-        "--friction", type=float, default=NOMINAL_SPHERE.friction, help="object friction μ"
+        "--friction", type=positive_float, default=NOMINAL_SPHERE.friction, help="object friction μ"
     )
     p.add_argument(
         "--grip-effort",
-        type=float,
+        type=positive_float,
         default=None,
         help="proximal effort limit [N·m] (XM430 goal current) for every configuration "
         "(default: the grip-force QP of rollerctl.grasp_force from --mass and --friction)",
@@ -205,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 5000.0):
         print("rollerctl controller: --rate must be within [1, 5000] Hz", file=sys.stderr)
         return 2
+    config = config_from_args(args)  # a bad endpoint or file: a usage error, before anything
     if token_up(config_from_args(args), Keys(args.prefix).alive(COMPONENT)):
         print(
             f"rollerctl controller: another controller is alive under {args.prefix} "
@@ -212,8 +227,11 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    service = ControllerService(args)
-    with Node(COMPONENT, config_from_args(args), args.prefix, service.status) as node:
+    try:
+        service = ControllerService(args)
+    except ContactError as error:  # e.g. a --radius the fingers cannot hold
+        raise UsageError(f"no grasp of a {args.radius:g} m sphere: {error}") from None
+    with Node(COMPONENT, config, args.prefix, service.status) as node:
         log.info("controller up: %s at %.0f Hz, prefix %s", args.mode, args.rate, args.prefix)
         service.run(node)
     return 0

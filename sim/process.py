@@ -343,6 +343,7 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    config = config_from_args(args)  # a bad endpoint or file fails before the grasp settles
     try:
         grasp = nominal_grasp(args.mode, radius=args.radius)
     except RollerctlError as error:
@@ -371,9 +372,7 @@ def main(argv: list[str] | None = None) -> int:
         loop = SimLoop(scene, args)
         scene.command_timeout_s = COMMAND_TIMEOUT_S
         scene.grip_effort_max_nm = args.grip_effort_max
-        with Node(
-            COMPONENT, config_from_args(args), args.prefix, status_provider=loop.status
-        ) as node:
+        with Node(COMPONENT, config, args.prefix, status_provider=loop.status) as node:
             log.info(
                 "ready: %s grasp of a %.3f m sphere by fingers %s (settled %.2f mm from "
                 "nominal), speed %g",

@@ -5,6 +5,9 @@
 - ``zenoh_hub``: an open session listening on ``tcp/127.0.0.1:PORT``; other sessions and
   subprocesses join with ``--connect hub.endpoint`` (see :class:`ZenohHub`).
 - ``ZenohHub(port)`` / ``open_peer(*connect)``: the same, as plain helpers.
+- Every test runs with ``$ROLLERCTL_ENDPOINT`` set to a free port and without
+  ``$ZENOH_CONFIG`` (autouse): a process started with no flags never touches the fixed
+  default endpoint, so two runs never collide; ``default_endpoint`` is that endpoint.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import pytest
 import zenoh
 
 from rollerctl.model import HandModel
-from rollerctl.transport import make_config
+from rollerctl.transport import CONFIG_ENV, ENDPOINT_ENV, make_config
 
 
 def find_free_port() -> int:
@@ -72,3 +75,12 @@ def zenoh_hub(free_port: int) -> Iterator[ZenohHub]:
         yield hub
     finally:
         hub.close()
+
+
+@pytest.fixture(autouse=True)
+def default_endpoint(monkeypatch: pytest.MonkeyPatch) -> str:
+    """This test's default meeting endpoint (a free port); subprocesses inherit it."""
+    endpoint = f"tcp/127.0.0.1:{find_free_port()}"
+    monkeypatch.setenv(ENDPOINT_ENV, endpoint)
+    monkeypatch.delenv(CONFIG_ENV, raising=False)
+    return endpoint

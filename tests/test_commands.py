@@ -110,7 +110,7 @@ def test_twist_without_controller_exits_1_with_hint(zenoh_hub: ZenohHub) -> None
     result = rollerctl("twist", "--duration", "1", "--wait", "0.3", *zenoh_hub.args())
     assert result.returncode == 1
     assert "no controller is alive" in result.stderr
-    assert "--connect" in result.stderr
+    assert "same connection flags" in result.stderr
     assert latest.received == 0
 
 

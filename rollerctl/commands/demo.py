@@ -211,7 +211,13 @@ class Processes:
         common = ["--mode", mode, "--prefix", prefix]
         self.commands = {
             "sim": [*py, "sim", "--listen", endpoint, "--speed", str(speed), *common],
-            "controller": [*py, "controller", "--connect", endpoint, *common, *(extra or [])],
+            "controller": [
+                *py,
+                "controller",
+                *("--connect", endpoint, "--wait-connect"),  # the sim listens once settled
+                *common,
+                *(extra or []),
+            ],
         }
         if record:  # every key as ROS 2 messages (docs/ros2.md); SIGTERM finishes the file
             self.commands["record"] = [

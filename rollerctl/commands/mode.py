@@ -2,7 +2,7 @@
 
 Usage::
 
-    rollerctl mode VVV [--timeout 2] [--connect tcp/127.0.0.1:7447] [--prefix rollerctl/hand0]
+    rollerctl mode VVV [--timeout 2] [--connect tcp/127.0.0.1:PORT] [--prefix rollerctl/hand0]
 
 The mode is validated locally against :data:`rollerctl.messages.MODES`, then published
 once on ``{p}/cmd/mode`` as soon as a subscriber (the controller) matches. If nothing
@@ -14,16 +14,16 @@ Exit codes: 0 sent, 1 nothing answers, 2 invalid arguments.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 
 from rollerctl.configurations import MODES
-from rollerctl.exceptions import ValidationError
+from rollerctl.exceptions import UsageError, ValidationError
 from rollerctl.messages import ModeCommand
 from rollerctl.transport import (
     Keys,
     MessagePublisher,
-    NetworkPolicyError,
     add_zenoh_arguments,
     alive_components,
     config_from_args,
@@ -59,9 +59,10 @@ def main(argv: list[str] | None = None) -> int:
         command = ModeCommand(mode=args.mode)
         keys = Keys(args.prefix)
         config = config_from_args(args)
-    except (ValidationError, NetworkPolicyError, ValueError) as error:
+    except (UsageError, ValidationError, ValueError) as error:
         _error(str(error))
         return 2
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
     with open_session(config) as session:
         pub = MessagePublisher(session, keys.cmd_mode)
         if not pub.wait_matching(args.timeout):
@@ -69,8 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             seen = f"alive under {keys.prefix}: {', '.join(alive)}" if alive else "nothing alive"
             _error(
                 f"nothing subscribes to {keys.cmd_mode} after {args.timeout:g} s ({seen}). "
-                "Is `rollerctl controller` running? Join its network with --connect "
-                "tcp/127.0.0.1:PORT and the same --prefix."
+                "Is `rollerctl controller` running, with the same connection flags (none: "
+                "the default endpoint) and the same --prefix?"
             )
             return 1
         pub.put(command)

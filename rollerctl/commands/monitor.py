@@ -2,18 +2,20 @@
 
 Usage::
 
-    rollerctl monitor [--once] [--wait 1.5] [--rate 4] [--connect tcp/127.0.0.1:7447]
+    rollerctl monitor [--once] [--wait 1.5] [--rate 4] [--connect tcp/127.0.0.1:PORT]
 
 Subscribes to ``state/joints``, ``cmd/joints``, ``state/object``, ``sim/object``,
 ``state/object_measured``, ``cmd/twist``, ``cmd/mode``, ``status/*`` and the liveliness
 tokens ``alive/*`` under the prefix. ``--once`` collects for ``--wait`` seconds, prints one
-snapshot and exits 0 (scriptable, testable); otherwise a rich live view refreshes at
-``--rate`` Hz until Ctrl-C. Invalid payloads are counted and shown, never fatal.
+snapshot and exits 0, or 1 if nothing is alive under the prefix (scriptable, testable);
+otherwise a rich live view refreshes at ``--rate`` Hz until Ctrl-C. Invalid payloads are
+counted and shown, never fatal.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 import threading
@@ -26,7 +28,7 @@ from rich.live import Live
 from rich.markup import escape
 from rich.table import Table
 
-from rollerctl.exceptions import ValidationError
+from rollerctl.exceptions import UsageError, ValidationError
 from rollerctl.messages import (
     JointCommand,
     JointState,
@@ -41,7 +43,6 @@ from rollerctl.transport import (
     Keys,
     Latest,
     LatestByKey,
-    NetworkPolicyError,
     add_zenoh_arguments,
     config_from_args,
     open_session,
@@ -238,9 +239,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         keys = Keys(args.prefix)
         config = config_from_args(args)
-    except (ValidationError, NetworkPolicyError, ValueError) as error:
+    except (UsageError, ValidationError, ValueError) as error:
         print(f"rollerctl monitor: error: {error}", file=sys.stderr)
         return 2
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
     console = Console() if sys.stdout.isatty() else Console(width=140, no_color=True)
     with open_session(config) as session:
         snapshot = Snapshot(session, keys)
@@ -248,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.once:
                 time.sleep(max(0.0, args.wait))
                 console.print(snapshot.render())
-                return 0
+                return 0 if snapshot.alive() else 1
             period_s = 1.0 / max(0.5, min(args.rate, 30.0))
             try:
                 with Live(snapshot.render(), console=console, auto_refresh=False) as live:

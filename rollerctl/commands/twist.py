@@ -2,14 +2,15 @@
 
 Usage::
 
-    rollerctl twist --linear 0 0 0 --angular 0 0 0.5 --duration 2 [--rate 20]
-        [--connect tcp/127.0.0.1:7447] [--prefix rollerctl/hand0]
+    rollerctl twist --linear 0 0 0 --angular 0 0 0.5 [--duration 2] [--rate 20]
+        [--connect tcp/127.0.0.1:PORT] [--prefix rollerctl/hand0]
 
-The twist is of the object's centre in the palm frame G, [m/s] and [rad/s]. It is
-validated locally (bounds of :mod:`rollerctl.messages`) before anything is sent. The
-command first checks that a controller is alive (liveliness ``{p}/alive/controller``) and
-exits 1 with an actionable message otherwise. Zero twists are sent on every exit path
-(end of duration, Ctrl-C, SIGTERM).
+Without ``--duration`` it publishes until Ctrl-C or SIGTERM. The twist is of the object's
+centre in the palm frame G, [m/s] and [rad/s]. It is validated locally (bounds of
+:mod:`rollerctl.messages`) before anything is sent. The command first checks that a
+controller is alive (liveliness ``{p}/alive/controller``) and exits 1 with an actionable
+message otherwise. Zero twists are sent on every exit path (end of duration, Ctrl-C,
+SIGTERM).
 
 Exit codes: 0 sent, 1 no controller / nobody subscribed, 2 invalid arguments.
 """
@@ -17,17 +18,18 @@ Exit codes: 0 sent, 1 no controller / nobody subscribed, 2 invalid arguments.
 from __future__ import annotations
 
 import argparse
+import logging
+import math
 import signal
 import sys
 import threading
 import time
 
-from rollerctl.exceptions import ValidationError
+from rollerctl.exceptions import UsageError, ValidationError
 from rollerctl.messages import MAX_ANGULAR_RAD_S, MAX_LINEAR_M_S, Twist
 from rollerctl.transport import (
     Keys,
     MessagePublisher,
-    NetworkPolicyError,
     NotAliveError,
     add_zenoh_arguments,
     config_from_args,
@@ -61,7 +63,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=("WX", "WY", "WZ"),
         help=f"angular velocity [rad/s] (|w| <= {MAX_ANGULAR_RAD_S:g})",
     )
-    parser.add_argument("--duration", type=float, required=True, help="seconds to publish")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="seconds to publish (default: until Ctrl-C or SIGTERM)",
+    )
     parser.add_argument("--rate", type=float, default=20.0, help="publish rate [Hz] (default 20)")
     parser.add_argument(
         "--wait",
@@ -80,7 +87,7 @@ def _error(text: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rollerctl twist``."""
     args = build_parser().parse_args(argv)
-    if not 0.0 < args.duration <= 3600.0:
+    if args.duration is not None and not 0.0 < args.duration <= 3600.0:
         _error(f"--duration must be in (0, 3600] s, got {args.duration:g}")
         return 2
     if not 1.0 <= args.rate <= 1000.0:
@@ -96,9 +103,10 @@ def main(argv: list[str] | None = None) -> int:
         Twist(linear=args.linear, angular=args.angular)
         keys = Keys(args.prefix)
         config = config_from_args(args)
-    except (ValidationError, NetworkPolicyError, ValueError) as error:
+    except (UsageError, ValidationError, ValueError) as error:
         _error(str(error))
         return 2
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
 
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -110,8 +118,8 @@ def main(argv: list[str] | None = None) -> int:
                 _error(
                     f"no controller is alive (no liveliness token {keys.alive('controller')} "
                     f"within {args.wait:g} s). Start one (`rollerctl controller ...` or "
-                    "`rollerctl demo`) and join its network with --connect "
-                    "tcp/127.0.0.1:PORT (same --prefix)."
+                    "`rollerctl demo`) with the same connection flags (none: the default "
+                    "endpoint) and the same --prefix."
                 )
                 return 1
             pub = MessagePublisher(session, keys.cmd_twist)
@@ -137,7 +145,7 @@ def _stream(pub: MessagePublisher, args: argparse.Namespace, stop: threading.Eve
     """Publish the twist at ``args.rate`` until ``args.duration`` or ``stop``; count sent."""
     period_s = 1.0 / args.rate
     start = time.monotonic()
-    end = start + args.duration
+    end = math.inf if args.duration is None else start + args.duration
     sent = 0
     while not stop.is_set():
         now = time.monotonic()

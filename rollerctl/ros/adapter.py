@@ -46,6 +46,7 @@ from rollerctl.transport import (
     NetworkPolicyError,
     Node,
     add_zenoh_arguments,
+    default_endpoint,
     make_config,
 )
 from rollerctl.urdf import generate as generate_urdf
@@ -182,6 +183,8 @@ class Adapter:
 
 def _config(args: argparse.Namespace) -> zenoh.Config:
     connect = list(args.connect or [])
+    if not (connect or args.listen or args.zenoh_config):
+        connect.append(default_endpoint())  # the project's processes started with no flags
     if not args.no_ros_router and args.ros_router not in connect:
         connect.append(args.ros_router)
     return make_config(connect=connect, listen=args.listen or (), config_file=args.zenoh_config)
