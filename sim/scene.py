@@ -41,9 +41,12 @@ Objects are built by :data:`OBJECT_BUILDERS` (sphere; box and cylinder plug in t
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
-from collections.abc import Callable, Iterable, Mapping
+import sys
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +56,22 @@ from rollerctl.actuation_limits import SlewLimiter, clamp_effort
 from rollerctl.exceptions import NoDisplay
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE, limits_of
 from rollerctl.urdf import URDF_PATH
+
+
+@contextmanager
+def _stdout_to_stderr() -> Iterator[None]:
+    """Send what C code prints on file descriptor 1 to descriptor 2 meanwhile."""
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        libc.fflush(None)  # C stdio buffers the banner when stdout is a pipe
+        os.dup2(saved, 1)
+        os.close(saved)
+
 
 GRAVITY_M_S2 = 9.81
 TIMESTEP_S = 1e-3  # 1 kHz physics
@@ -224,7 +243,8 @@ class Scene:
         if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             # PyBullet's GUI would exit the whole process from C ("cannot connect to X server").
             raise NoDisplay("--gui needs a display (DISPLAY is not set): run headless without it")
-        self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+        with _stdout_to_stderr():  # PyBullet's build banner is not the program's output
+            self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         c = self.client
         pybullet.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=c)
         pybullet.setPhysicsEngineParameter(

@@ -181,6 +181,21 @@ def test_xm430_port_vanishes_and_returns(dxl):
     assert len(driver.read()) == 3
 
 
+def test_a_held_port_is_refused_with_a_clear_error(dxl, mcu):
+    """Both ports are opened exclusively: a second driver on one is a named DeviceFault."""
+    for (_emu, driver), make in (
+        (dxl, lambda d: DynamixelDriver(d.config, list(d._joints.values()))),
+        (mcu, lambda d: McuDriver(d.config, [], [])),
+    ):
+        second = make(driver)
+        with pytest.raises(DeviceFault, match="another process holds it"):
+            second.open()
+        assert driver.read()  # the first one still talks to its device
+        driver.close()
+        second.open()  # free once the first lets go
+        second.close()
+
+
 def test_mcu_command_scaling_and_encoder(mcu):
     """Pivot angles and roller rates reach the firmware in mrad; counts come back as radians."""
     emu, driver = mcu

@@ -177,6 +177,18 @@ def test_user_errors_are_one_line_and_exit_2(argv: list[str], expected: str) -> 
     assert expected in last and last.startswith("rollerctl")
 
 
-def test_version_and_python_m() -> None:
+def test_version_through_python_m() -> None:
+    """`python -m rollerctl --version` prints the package version."""
     result = run("--version")
     assert result.returncode == 0 and result.stdout.strip() == f"rollerctl {__version__}"
+
+
+def test_pybullet_banner_is_not_on_stdout() -> None:
+    """PyBullet's build banner goes to stderr: stdout stays the program's own output."""
+    code = "from sim.scene import ObjectSpec, Scene; Scene(ObjectSpec.sphere(0.03, 0.05, 1.0))"
+    result = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout == ""
+    assert "pybullet build time" in result.stderr

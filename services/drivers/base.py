@@ -33,6 +33,20 @@ class DeviceFault(RollerctlError):
         super().__init__(f"{device}: {detail}")
 
 
+def open_error(port: str, error: Exception) -> str:
+    """What a failed open of a serial port says; names another holder of the port.
+
+    The drivers open their ports exclusively (pyserial ``exclusive=True``: an advisory
+    ``flock``), so a second bridge, or any program that locks the port, is refused.
+    """
+    if "exclusively lock" in str(error):
+        return (
+            f"cannot open {port}: another process holds it (a second `rollerctl bridge`?); "
+            f"find it with `fuser {port}`"
+        )
+    return f"cannot open {port}: {error}"
+
+
 @dataclass(frozen=True)
 class JointTarget:
     """What one joint is told to do (already clamped to its limits by the bridge)."""

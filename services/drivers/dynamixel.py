@@ -30,11 +30,12 @@ import select
 from pathlib import Path
 
 import dynamixel_sdk
+import serial
 from dynamixel_sdk import port_handler as sdk_port_handler
 
 from services.bridge_config import DynamixelConfig, JointConfig
 from services.drivers import xm430
-from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
+from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget, open_error
 
 log = logging.getLogger(__name__)
 PROTOCOL_VERSION = 2.0
@@ -57,6 +58,22 @@ class _WaitingPortHandler(dynamixel_sdk.PortHandler):
     computer that spinning competes with everything else (and, in tests, with the emulator
     that must answer). Waiting up to 0.5 ms per empty poll keeps the latency and frees the CPU.
     """
+
+    def setupPort(self, cflag_baud: int) -> bool:
+        """Open the port as the SDK does, but exclusively (``flock``): one bridge per bus."""
+        if self.is_open:
+            self.closePort()
+        self.ser = serial.Serial(
+            port=self.port_name,
+            baudrate=self.baudrate,
+            bytesize=serial.EIGHTBITS,
+            timeout=0,
+            exclusive=True,
+        )
+        self.is_open = True
+        self.ser.reset_input_buffer()
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        return True
 
     def readPort(self, length: int) -> bytes:
         """Read up to ``length`` bytes; when none are there yet, wait ≤ 0.5 ms for some."""
@@ -174,7 +191,7 @@ class DynamixelDriver(Driver):
         try:
             opened = port.openPort() and port.setBaudRate(self.config.baudrate)
         except Exception as error:  # pyserial: SerialException/OSError
-            raise self._fault(f"cannot open {self.config.port}: {error}") from None
+            raise self._fault(open_error(self.config.port, error)) from None
         if not opened:
             raise self._fault(f"cannot open {self.config.port} at {self.config.baudrate} baud")
         self._port, self._packet = port, dynamixel_sdk.PacketHandler(PROTOCOL_VERSION)

@@ -19,7 +19,7 @@ import serial
 
 from services.bridge_config import JointConfig, McuConfig
 from services.drivers import mcu_protocol as proto
-from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
+from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget, open_error
 
 
 class McuDriver(Driver):
@@ -63,10 +63,14 @@ class McuDriver(Driver):
         self.close()
         try:
             self._serial = serial.Serial(
-                self.config.port, self.config.baudrate, timeout=0, write_timeout=0.05
+                self.config.port,
+                self.config.baudrate,
+                timeout=0,
+                write_timeout=0.05,
+                exclusive=True,  # one bridge per line
             )
         except (serial.SerialException, OSError, ValueError) as error:
-            raise self._fault(f"cannot open {self.config.port}: {error}") from None
+            raise self._fault(open_error(self.config.port, error)) from None
         self._parser = proto.FrameParser()
         self._telemetry = None
         self._opened_time = time.monotonic()
