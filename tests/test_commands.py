@@ -36,9 +36,9 @@ def rollerctl(*argv: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_mode_process_delivers_to_subscriber(zenoh_hub: ZenohHub) -> None:
-    """`rollerctl mode VVH` publishes ModeCommand(VVH) on cmd/mode and exits 0."""
+    """`rollerctl mode VVH --no-wait` publishes ModeCommand(VVH) on cmd/mode and exits 0."""
     latest, _sub = subscribe_latest(zenoh_hub.session, Keys().cmd_mode, ModeCommand)
-    result = rollerctl("mode", "VVH", *zenoh_hub.args())
+    result = rollerctl("mode", "VVH", "--no-wait", *zenoh_hub.args())
     assert result.returncode == 0, result.stderr
     assert latest.wait(5.0) == ModeCommand(mode="VVH")
 

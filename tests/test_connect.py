@@ -41,6 +41,7 @@ def run(*argv: str, timeout_s: float = 30.0, **env: str) -> subprocess.Completed
         [*PY, *argv],
         cwd=ROOT,
         capture_output=True,
+        stdin=subprocess.DEVNULL,
         text=True,
         timeout=timeout_s,
         check=False,
@@ -167,6 +168,8 @@ def test_zenoh_config_environment_variable_is_honoured(zenoh_hub: ZenohHub, tmp_
         (["monitor", "--zenoh-config", "/nonexistent/z.json5"], "zenoh config /nonexistent"),
         (["twist", "--connect", "tcp/10.0.0.1:7447"], "is not loopback"),
         (["bridge", "--config", "/nonexistent/bridge.toml"], "configuration refused"),
+        (["teleop"], "stdin is not a terminal"),
+        (["teleop", "--linear", "0"], "--linear: must be a finite number > 0"),
     ],
 )
 def test_user_errors_are_one_line_and_exit_2(argv: list[str], expected: str) -> None:
