@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= demo_out
 
-.PHONY: help install demo test lint bench urdf clean
+.PHONY: help install demo test package-test lint bench urdf clean
 
 help:  ## Show this help
 	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-8s %s\n", $$1, $$2}'
@@ -22,6 +22,9 @@ demo: install  ## Headless demo: sim + controller + scripted manipulation (write
 
 test: install  ## Run the test suite (unit + integration over Zenoh on loopback)
 	$(BIN)/python -m pytest -q
+
+package-test: install  ## Build the wheel, install it with deploy/install.sh into a temp prefix, run it
+	$(BIN)/python -m pytest -q -m package
 
 lint: install  ## ruff check + format check
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

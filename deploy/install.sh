@@ -1,26 +1,41 @@
 #!/usr/bin/env bash
 # Install rollerctl as systemd services on the robot computer (run as root from the repo).
 #
-#   sudo deploy/install.sh                 # user, venv, configs, udev rule, units (enabled)
+#   sudo deploy/install.sh                 # user, venv + wheel, configs, udev rule, units (enabled)
 #   sudo deploy/install.sh --lan           # the same, Zenoh hub from hub-lan.json5 (TLS+ACL)
-#   deploy/install.sh --root /tmp/stage    # files only, into a staging root (no root needed)
+#   sudo deploy/install.sh --sim           # also the sim extra (PyBullet), for rollerctl-sim
+#   deploy/install.sh --wheel dist/rollerctl-*.whl   # install this wheel (default: build one)
+#   deploy/install.sh --root /tmp/stage    # into a staging root: no user, udev or systemctl
+#   deploy/install.sh --root /tmp/stage --no-venv    # files only
 #
-# Never overwrites an existing /etc/rollerctl/bridge.toml or zenoh config (it writes
-# *.new beside them). See docs/deploy.md.
+# The package goes in as a wheel (built from the repo with pip unless --wheel is given) into
+# the venv /opt/rollerctl/venv, with the hw and ros extras (and sim with --sim). Never overwrites an
+# existing /etc/rollerctl/bridge.toml or zenoh config (it writes *.new beside them).
+# See docs/deploy.md.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 ROOT=""
 LAN=0
+VENV=1
+EXTRAS=hw,ros  # ros: rollerctl ros / record (docs/ros2.md)
+WHEEL=""
 SERVICE_USER=rollerctl
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --root) ROOT="$2"; shift 2 ;;
     --lan) LAN=1; shift ;;
-    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+    --sim) EXTRAS=hw,ros,sim; shift ;;
+    --wheel) WHEEL="$2"; shift 2 ;;
+    --no-venv) VENV=0; shift ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "install.sh: unknown option $1" >&2; exit 2 ;;
   esac
 done
+if [[ -n "$WHEEL" && ! -f "$WHEEL" ]]; then
+  echo "install.sh: no wheel at $WHEEL" >&2
+  exit 2
+fi
 STAGED=0
 [[ -n "$ROOT" ]] && STAGED=1
 if [[ $STAGED -eq 0 && $EUID -ne 0 ]]; then
@@ -55,15 +70,24 @@ if [[ $STAGED -eq 0 ]]; then
   usermod -a -G dialout "$SERVICE_USER"
 fi
 
-say "source and venv in $OPT"
-install -d -m 0755 "$OPT"
-rm -rf "$OPT/src"
-mkdir -p "$OPT/src"
-(cd "$REPO" && tar --exclude=.git --exclude=.venv --exclude='*.pyc' -cf - .) | tar -C "$OPT/src" -xf -
-if [[ $STAGED -eq 0 ]]; then
+say "docs in $OPT/docs"
+install -d -m 0755 "$OPT" "$OPT/docs" "$OPT/wheels"
+install -m 0644 "$REPO"/docs/*.md "$REPO/LICENSE" "$OPT/docs/"
+
+if [[ $VENV -eq 1 ]]; then
+  if [[ -z "$WHEEL" ]]; then
+    say "building the wheel"
+    rm -f "$OPT"/wheels/rollerctl-*.whl
+    python3 -m pip wheel --quiet --no-deps --wheel-dir "$OPT/wheels" "$REPO"
+  else
+    install -m 0644 "$WHEEL" "$OPT/wheels/"
+  fi
+  WHEEL_FILE="$(ls -t "$OPT"/wheels/rollerctl-*.whl | head -n 1)"
+  say "venv $OPT/venv with $(basename "$WHEEL_FILE") [$EXTRAS]"
   python3 -m venv "$OPT/venv"
-  "$OPT/venv/bin/pip" install --upgrade pip >/dev/null
-  "$OPT/venv/bin/pip" install "$OPT/src[ros]"  # ros: rollerctl ros / record (docs/ros2.md)
+  "$OPT/venv/bin/pip" install --quiet --upgrade pip
+  "$OPT/venv/bin/pip" install --quiet "$WHEEL_FILE[$EXTRAS]"
+  "$OPT/venv/bin/rollerctl" --version
 fi
 
 say "configuration in $ETC"
@@ -92,5 +116,5 @@ if [[ $STAGED -eq 0 ]]; then
   systemctl enable rollerctl-bridge.service rollerctl-controller.service
   say "done: systemctl start rollerctl-bridge rollerctl-controller; journalctl -fu rollerctl-bridge"
 else
-  say "staged into $ROOT (no user, venv, udev or systemctl changes)"
+  say "staged into $ROOT (no user, udev or systemctl changes)"
 fi

@@ -33,6 +33,15 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+# optional dependency (module name) -> the extra that installs it (pyproject.toml)
+EXTRAS: dict[str, str] = {
+    "pybullet": "sim",
+    "serial": "hw",
+    "dynamixel_sdk": "hw",
+    "matplotlib": "viz",
+}
+
+
 def _usage() -> str:
     lines = [
         "usage: rollerctl [--version] COMMAND [options]   (rollerctl COMMAND --help for each)",
@@ -48,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     A :class:`~rollerctl.exceptions.UsageError` that a command lets out (a bad endpoint, an
     unreadable config file) becomes one line on stderr and exit code 2; any other
     :class:`~rollerctl.exceptions.RollerctlError` (an endpoint that cannot be reached, a
-    missing optional dependency) one line and exit code 1; Ctrl-C exit code 130.
+    missing optional dependency) one line and exit code 1, as does a missing module of an
+    extra (:data:`EXTRAS`, naming the extra); Ctrl-C exit code 130.
     """
     args = sys.argv[1:] if argv is None else argv
     if not args or args[0] in ("-h", "--help", "help"):
@@ -72,6 +82,16 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except ModuleNotFoundError as error:
+        extra = EXTRAS.get((error.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(
+            f"rollerctl {name}: needs {error.name}, from the {extra!r} extra: "
+            f"pip install 'rollerctl[{extra}]'",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

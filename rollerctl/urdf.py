@@ -7,13 +7,16 @@ table names. Run ``python -m rollerctl.urdf`` after changing a parameter.
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import sys
 from pathlib import Path
 
 from rollerctl.params import FINGERS, HAND, PIVOT, PROXIMAL, ROLLER, HandParams, joint_name
 
-URDF_PATH = Path(__file__).resolve().parent.parent / "urdf" / "roller_grasper.urdf"
+#: The URDF file: package data of ``rollerctl.description`` (the repository's ``urdf/``),
+#: installed as a plain file, so PyBullet and Pinocchio open it by path.
+URDF_PATH = Path(str(importlib.resources.files("rollerctl.description") / "roller_grasper.urdf"))
 
 # Placement of each finger's proximal joint in G (Table III): position and yaw about Z_G.
 FINGER_YAW_RAD: dict[int, float] = {1: 0.0, 2: math.pi, 3: -math.pi / 2}

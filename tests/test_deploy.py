@@ -415,10 +415,13 @@ def test_bridge_unit_can_reach_the_serial_ports():
 
 
 def test_install_script_stages_files_and_keeps_edited_configs(tmp_path):
-    """install.sh --root installs units, rule and configs; a second run keeps edited configs."""
+    """install.sh --root installs units, rule and configs; a second run keeps edited configs.
+
+    ``--no-venv``: the files only; tests/test_package.py installs the wheel for real.
+    """
     stage = tmp_path / "stage"
     run = lambda: subprocess.run(  # noqa: E731
-        ["bash", str(DEPLOY / "install.sh"), "--root", str(stage)],
+        ["bash", str(DEPLOY / "install.sh"), "--root", str(stage), "--no-venv"],
         capture_output=True,
         text=True,
         timeout=120,
@@ -433,7 +436,7 @@ def test_install_script_stages_files_and_keeps_edited_configs(tmp_path):
         "etc/rollerctl/bridge.toml",
         "etc/rollerctl/zenoh/hub.json5",
         "etc/rollerctl/zenoh/peer.json5",
-        "opt/rollerctl/src/pyproject.toml",
+        "opt/rollerctl/docs/deploy.md",
     ):
         assert (stage / path).exists(), path
     edited = stage / "etc/rollerctl/bridge.toml"
