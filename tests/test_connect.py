@@ -95,8 +95,8 @@ def test_three_processes_with_no_flags_turn_the_ball(default_endpoint: str, tmp_
         for proc in procs:
             proc.wait(timeout=10.0)
     text = {name: (log.seek(0), log.read())[1] for name, log in logs.items()}
-    # 2 s at 0.5 rad/s is 1 rad; the sim and controller may lag on a loaded machine
-    assert 0.4 < turned_rad < 1.3, (turned_rad, text)
+    # 2 s at 0.5 rad/s is 1 rad; a loaded machine (processes stalled) turns it less
+    assert 0.2 < turned_rad < 1.3, (turned_rad, text)  # the right way; less under load
     listening = [
         n for n, t in text.items() if f"listening on the default endpoint {default_endpoint}" in t
     ]

@@ -25,9 +25,10 @@ import logging
 import sys
 import time
 
+from rollerctl.configurations import MODES
 from rollerctl.controller_status import ControllerStatus, parse
 from rollerctl.exceptions import UsageError, ValidationError
-from rollerctl.messages import MODES, ModeCommand, Status
+from rollerctl.messages import ModeCommand, Status
 from rollerctl.transport import (
     Keys,
     Latest,

@@ -46,9 +46,10 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 from rollerctl.arguments import positive_float
+from rollerctl.configurations import MODES
 from rollerctl.controller_status import parse
 from rollerctl.exceptions import MissingOptionalDependency, UsageError
-from rollerctl.messages import MAX_ANGULAR_RAD_S, MAX_LINEAR_M_S, MODES, ModeCommand, Status, Twist
+from rollerctl.messages import MAX_ANGULAR_RAD_S, MAX_LINEAR_M_S, ModeCommand, Status, Twist
 from rollerctl.transport import (
     Keys,
     Latest,
