@@ -214,7 +214,7 @@ def render_configurations(out_dir: str, radius: float = NOMINAL_SPHERE.radius) -
     import matplotlib.image as mpimg
     import matplotlib.pyplot as plt
 
-    from sim.snapshot import render_png
+    from rollerctl.sim.snapshot import render_png
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

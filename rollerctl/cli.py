@@ -11,9 +11,15 @@ from rollerctl.exceptions import RollerctlError, UsageError
 # name -> (module exposing ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("rollerctl.commands.demo", "headless demo: sim + controller + scripted manipulation"),
-    "sim": ("sim.process", "headless PyBullet simulator of the hand (stands in for the bridge)"),
-    "controller": ("services.controller", "the per-tick QP controller service"),
-    "bridge": ("services.bridge", "hardware bridge: Dynamixel bus + roller/pivot microcontroller"),
+    "sim": (
+        "rollerctl.sim.process",
+        "headless PyBullet simulator of the hand (stands in for the bridge)",
+    ),
+    "controller": ("rollerctl.services.controller", "the per-tick QP controller service"),
+    "bridge": (
+        "rollerctl.services.bridge",
+        "hardware bridge: Dynamixel bus + roller/pivot microcontroller",
+    ),
     "twist": ("rollerctl.commands.twist", "publish a desired object twist for a duration"),
     "mode": (
         "rollerctl.commands.mode",

@@ -1,7 +1,7 @@
 """The lockstep matrix: what the hand does with a sphere, cell by cell (``rollerctl evaluate``).
 
 A *ball* is a sphere's radius, mass and friction. For each ball the matrix runs, each from
-a fresh settled nominal grasp in PyBullet (:class:`sim.lockstep.Lockstep`, ground truth
+a fresh settled nominal grasp in PyBullet (:class:`rollerctl.sim.lockstep.Lockstep`, ground truth
 from the physics, the controller on its joint-only estimate):
 
 - every Table II motion of every configuration (:data:`rollerctl.analysis.PAPER_TABLE_II`;
@@ -297,7 +297,7 @@ def _run_transition(loop, transition: Transition, result: CellResult) -> None:
 
 def run_cell(ball: Ball, cell: Cell) -> CellResult:
     """Run one cell from a fresh settled grasp; a controller that cannot be built is reported."""
-    from sim.lockstep import Lockstep  # PyBullet only where a cell runs
+    from rollerctl.sim.lockstep import Lockstep  # PyBullet only where a cell runs
 
     t = time.perf_counter()
     kind = "motion" if isinstance(cell, Motion) else "transition"

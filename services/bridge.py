@@ -35,13 +35,14 @@ import signal
 import sys
 import time
 
+from rollerctl.services.bridge_config import BridgeConfig, ConfigError, load_config
+from rollerctl.services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
+
 from rollerctl.actuation_limits import SlewLimiter, clamp_effort
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.messages import JointCommand, JointState, Status
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
-from services.bridge_config import BridgeConfig, ConfigError, load_config
-from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
 
 log = logging.getLogger("rollerctl.bridge")
 DEFAULT_CONFIG = "/etc/rollerctl/bridge.toml"
@@ -227,8 +228,8 @@ class BridgeLoop:
 
 def build_drivers(config: BridgeConfig) -> list[Driver]:
     """The hand's two devices from the configuration."""
-    from services.drivers.dynamixel import DynamixelDriver
-    from services.drivers.mcu import McuDriver
+    from rollerctl.services.drivers.dynamixel import DynamixelDriver
+    from rollerctl.services.drivers.mcu import McuDriver
 
     return [
         DynamixelDriver(config.dynamixel, config.joints_of("proximal")),

@@ -14,10 +14,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from rollerctl.services.drivers.base import JointMap
+
 from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
 from rollerctl.exceptions import RollerctlError
 from rollerctl.params import FINGERS, JOINT_NAMES, ActuatorLimits, limits_of
-from services.drivers.base import JointMap
 
 XM430_MAX_CURRENT_A = 1193 * 2.69e-3  # Current Limit register maximum [A]
 

@@ -1,7 +1,7 @@
 """``rollerctl controller``: the per-tick QP controller as a Zenoh service.
 
 At a fixed rate (default 500 Hz) the service hands the latest joint state, desired twist,
-mode and optional external pose to its :class:`services.control_loop.ControlLoop` (the
+mode and optional external pose to its :class:`rollerctl.services.control_loop.ControlLoop` (the
 timeouts, catch-up, safe holds and message conversion live there) and publishes
 ``cmd/joints`` and, at ``--object-rate``, ``state/object``. Nothing inside a tick waits on
 the network: subscribers only store their latest sample.
@@ -21,6 +21,7 @@ import sys
 import time
 
 import numpy as np
+from rollerctl.services.control_loop import MAX_CATCH_UP_S, ControlLoop, LoopStats
 
 from rollerctl.arguments import positive_float
 from rollerctl.configurations import MODES
@@ -34,7 +35,6 @@ from rollerctl.model import HandModel
 from rollerctl.params import NOMINAL_SPHERE
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Keys, Node, add_zenoh_arguments, config_from_args, token_up
-from services.control_loop import MAX_CATCH_UP_S, ControlLoop, LoopStats
 
 COMPONENT = "controller"
 log = logging.getLogger("rollerctl.controller")

@@ -1,10 +1,10 @@
 """Controller and PyBullet scene in one process, in lockstep: a deterministic closed loop.
 
 The same pieces as the processes, without the network: the controller service's
-:class:`services.control_loop.ControlLoop`, on the simulation's clock, ticks every
+:class:`rollerctl.services.control_loop.ControlLoop`, on the simulation's clock, ticks every
 ``control_period_s`` on the scene's joint state as a wire message; its command goes through
-the same :func:`sim.process.targets_from_command` as over Zenoh; the scene steps the physics
-in between. The controller sees only joint states (odometry); the
+the same :func:`rollerctl.sim.process.targets_from_command` as over Zenoh; the scene steps
+the physics in between. The controller sees only joint states (odometry); the
 ground truth only measures. Used by tests "in simulation" and for quick experiments::
 
     loop = Lockstep("VVV")
@@ -17,6 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from rollerctl.services.control_loop import ControlLoop
+from rollerctl.sim.process import targets_from_command
+from rollerctl.sim.scene import ObjectSpec, Scene
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
@@ -25,9 +28,6 @@ from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointState
 from rollerctl.model import HandModel
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
-from services.control_loop import ControlLoop
-from sim.process import targets_from_command
-from sim.scene import ObjectSpec, Scene
 
 
 @dataclass

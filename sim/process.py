@@ -38,6 +38,14 @@ import threading
 import time
 from pathlib import Path
 
+from rollerctl.sim.scene import (
+    COMMAND_TIMEOUT_S,
+    DEFAULT_SQUEEZE_EFFORT,
+    JointTargets,
+    ObjectSpec,
+    Scene,
+)
+
 from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.configurations import MODES, nominal_grasp
@@ -47,13 +55,6 @@ from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.ratelimit import RateLimitedLog
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
-from sim.scene import (
-    COMMAND_TIMEOUT_S,
-    DEFAULT_SQUEEZE_EFFORT,
-    JointTargets,
-    ObjectSpec,
-    Scene,
-)
 
 log = logging.getLogger("rollerctl.sim")
 
@@ -119,7 +120,7 @@ class _SnapshotWriter:
         self._thread.start()
 
     def submit(self, scene: Scene, index: int) -> None:
-        from sim.snapshot import render_scene
+        from rollerctl.sim.snapshot import render_scene
 
         try:
             self._queue.put_nowait((self.directory / f"frame_{index:06d}.png", render_scene(scene)))
@@ -127,7 +128,7 @@ class _SnapshotWriter:
             self.dropped += 1
 
     def _run(self) -> None:
-        from sim.snapshot import write_png
+        from rollerctl.sim.snapshot import write_png
 
         while True:
             item = self._queue.get()

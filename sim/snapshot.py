@@ -1,6 +1,6 @@
 """PNG pictures of the hand with PyBullet's TinyRenderer (CPU, headless, no GL needed).
 
-- :func:`render_scene_png` renders a running :class:`sim.scene.Scene` as it is (the sim's
+- :func:`render_scene_png` renders a running :class:`rollerctl.sim.scene.Scene` as it is (the sim's
   ``--snapshot DIR`` frames).
 - :func:`render_png` renders the hand in a given joint configuration with the object at a
   given pose, for documentation and the demo's contact sheet; it keeps one private DIRECT
@@ -19,8 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pybullet
-
-from sim.scene import ObjectSpec, Scene
+from rollerctl.sim.scene import ObjectSpec, Scene
 
 
 @dataclass(frozen=True)

@@ -9,11 +9,11 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from rollerctl.services.bridge import clamp_command
+from rollerctl.services.bridge_config import ConfigError, load_config, parse_config
 
 from rollerctl.messages import JointCommand
 from rollerctl.params import JOINT_NAMES, limits_of
-from services.bridge import clamp_command
-from services.bridge_config import ConfigError, load_config, parse_config
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "deploy" / "bridge.toml"

@@ -7,12 +7,12 @@ import time
 
 import pytest
 from emulators.harness import EmulatorProcess
+from rollerctl.services.bridge_config import DynamixelConfig, JointConfig, McuConfig
+from rollerctl.services.drivers.base import DeviceFault, JointMap, JointTarget
+from rollerctl.services.drivers.dynamixel import DynamixelDriver
+from rollerctl.services.drivers.mcu import McuDriver
 
 from rollerctl.params import limits_of
-from services.bridge_config import DynamixelConfig, JointConfig, McuConfig
-from services.drivers.base import DeviceFault, JointMap, JointTarget
-from services.drivers.dynamixel import DynamixelDriver
-from services.drivers.mcu import McuDriver
 
 # The emulator is a Python process on a shared CI machine: give its replies 16 ms of USB
 # latency budget (the SDK waits 2 x latency + 2 ms), the robot uses 1 ms.

@@ -463,9 +463,10 @@ def test_sigterm_sends_stop_and_exits_cleanly(rig):
 
 def test_a_bug_in_the_loop_stops_the_motors_and_exits_nonzero(tmp_path):
     """An unexpected exception inside the loop: stop frames reach the firmware, exit code 1."""
+    from rollerctl.services.bridge import BridgeLoop, build_drivers, run
+    from rollerctl.services.bridge_config import load_config
+
     from rollerctl.transport import Node
-    from services.bridge import BridgeLoop, build_drivers, run
-    from services.bridge_config import load_config
 
     with (
         EmulatorProcess("xm430_bus.py", str(tmp_path / "ttyDXL"), "--ids", "1,2,3") as dxl,

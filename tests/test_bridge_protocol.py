@@ -10,9 +10,8 @@ import dynamixel_sdk
 import pytest
 from emulators import mcu_firmware_codec as fw
 from emulators import xm430_bus
-
-from services.drivers import mcu_protocol as proto
-from services.drivers import xm430
+from rollerctl.services.drivers import mcu_protocol as proto
+from rollerctl.services.drivers import xm430
 
 
 def test_crc16_ccitt_check_value():

@@ -6,12 +6,12 @@ import logging
 
 import numpy as np
 import pytest
+from rollerctl.services.control_loop import MAX_CATCH_UP_S, ControlLoop
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.control import Controller
 from rollerctl.messages import JointState
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
-from services.control_loop import MAX_CATCH_UP_S, ControlLoop
 
 PERIOD_S = 0.002
 

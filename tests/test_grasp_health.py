@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 import pytest
-
-from sim.lockstep import Lockstep
-from sim.scene import ObjectSpec, Scene
+from rollerctl.sim.lockstep import Lockstep
+from rollerctl.sim.scene import ObjectSpec, Scene
 
 TICK_S = 0.002
 

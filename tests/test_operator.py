@@ -43,14 +43,18 @@ class Hand:
         self.procs = Processes(self.port, tmp, prefix=self.keys.prefix)
         self.procs.__enter__()
         self.session = open_session(make_config(connect=[self.endpoint]))
-        wait_alive(self.session, self.keys, ["sim", "controller"], timeout_s=60.0)
         self.truth = Latest(ObjectState)
         self.status = Latest(Status)
         self._subs = [
             self.session.declare_subscriber(self.keys.sim_object, self.truth),
             self.session.declare_subscriber(self.keys.status("controller"), self.status),
         ]
-        assert self.truth.wait(10.0) is not None
+        try:
+            wait_alive(self.session, self.keys, ["sim", "controller"], timeout_s=60.0)
+            assert self.truth.wait(10.0) is not None
+        except BaseException:
+            self.close()  # no process outlives a failed start
+            raise
 
     def flags(self) -> list[str]:
         """Connection flags of a command that joins this hand."""

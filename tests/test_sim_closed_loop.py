@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from sim.lockstep import Lockstep
+from rollerctl.sim.lockstep import Lockstep
 
 V, W = 0.01, 0.5  # [m/s], [rad/s]
 

@@ -157,10 +157,10 @@ def test_gui_without_a_display_is_a_clear_error() -> None:
 def test_a_flung_ball_is_counted_not_fatal() -> None:
     """Ground truth beyond the protocol's bounds (20 m/s): not published, counted, degraded."""
     import pybullet
+    from rollerctl.sim.process import SimLoop, build_parser
+    from rollerctl.sim.scene import ObjectSpec, Scene
 
     from rollerctl.transport import MessagePublisher
-    from sim.process import SimLoop, build_parser
-    from sim.scene import ObjectSpec, Scene
 
     scene = Scene(ObjectSpec.sphere())
     key = f"test/flung{_free_port()}/sim/object"

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from rollerctl.sim.scene import JointTargets, ObjectSpec, Scene
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.params import JOINT_NAMES, limits_of
-from sim.scene import JointTargets, ObjectSpec, Scene
 
 ROLLERS = ("roller_1", "roller_2", "roller_3")
 

@@ -82,7 +82,7 @@ def transitions(model: HandModel) -> np.ndarray:
 
 def lockstep(mode: str, twist: np.ndarray) -> np.ndarray:
     """0.4 s of a motion in PyBullet, lockstep: ground truth, estimate, the QP's twist."""
-    from sim.lockstep import Lockstep
+    from rollerctl.sim.lockstep import Lockstep
 
     loop = Lockstep(mode)
     ctl = loop.controller

@@ -3,7 +3,7 @@
 Representative states: for every configuration, the controller drives a kinematic plant
 (:class:`rollerctl.kinematic_plant.KinematicPlant`) through one of its Table II motions.
 Every tick, on the same measured joint state (a ``state/joints`` message), one
-:class:`services.control_loop.ControlLoop` per backend runs the whole tick the controller
+:class:`rollerctl.services.control_loop.ControlLoop` per backend runs the whole tick the controller
 service runs (state validation, estimate, context, assembly, solve, command, message): the
 default backend, the other backend, and the reference twin whose only difference is the solve
 (``qpsolvers.solve_qp``, a new problem each tick); then pink's ``solve_ik`` with three frame
@@ -33,7 +33,7 @@ from rollerctl.kinematic_plant import KinematicPlant
 from rollerctl.messages import JointState
 from rollerctl.model import HandModel
 from rollerctl.params import FINGERS, JOINT_NAMES, NOMINAL_SPHERE
-from services.control_loop import ControlLoop
+from rollerctl.services.control_loop import ControlLoop
 
 DT = 0.001
 #: One representative motion per configuration (ν of the centre in G).

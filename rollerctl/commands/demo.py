@@ -353,7 +353,7 @@ def write_plots(results: list[Result], snapshots: dict, out: Path) -> list[Path]
     import matplotlib.image as mpimg
     import matplotlib.pyplot as plt
 
-    from sim.snapshot import render_png
+    from rollerctl.sim.snapshot import render_png
 
     written = []
     n = len(results)

@@ -6,7 +6,7 @@ is fitted to the measured contacts; the kinematics and the contacts are computed
 gives the terms, constraints and limits that :func:`~rollerctl.control.problem.assemble`
 stacks into one QP; the backend solves it; the transition, the yielding policy and the
 reference turn the solution into a joint command. No I/O: the process around it owns the
-network and the clock (:mod:`services.control_loop`).
+network and the clock (:mod:`rollerctl.services.control_loop`).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Per servo at :meth:`DynamixelDriver.open` (torque off first, EEPROM writes need 
 Operating Mode 5 (current-based position: the Goal Current is the grip-force limit),
 Return Delay Time 0 (the servo answers at once instead of after 500 µs), Current Limit,
 position limits from the joint limits, the indirect mapping of
-:mod:`services.drivers.xm430` (one 6-byte write block: Goal Current + Goal Position; one
+:mod:`rollerctl.services.drivers.xm430` (one 6-byte write block: Goal Current + Goal Position; one
 12-byte read block: Hardware Error Status, Bus Watchdog, Present Current/Velocity/Position), Goal
 Position = Present Position, Torque on, Bus Watchdog armed last (so the servo stops by
 itself if the bridge goes silent).
@@ -32,10 +32,15 @@ from pathlib import Path
 import dynamixel_sdk
 import serial
 from dynamixel_sdk import port_handler as sdk_port_handler
-
-from services.bridge_config import DynamixelConfig, JointConfig
-from services.drivers import xm430
-from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget, open_error
+from rollerctl.services.bridge_config import DynamixelConfig, JointConfig
+from rollerctl.services.drivers import xm430
+from rollerctl.services.drivers.base import (
+    DeviceFault,
+    Driver,
+    JointReading,
+    JointTarget,
+    open_error,
+)
 
 log = logging.getLogger(__name__)
 PROTOCOL_VERSION = 2.0

@@ -1,6 +1,7 @@
 """Pivot servos and roller gearmotors: one microcontroller on a serial line (pyserial).
 
-Speaks the protocol of ``docs/mcu_protocol.md`` through :mod:`services.drivers.mcu_protocol`.
+Speaks the protocol of ``docs/mcu_protocol.md`` through
+:mod:`rollerctl.services.drivers.mcu_protocol`.
 Per tick :meth:`McuDriver.write` sends ``CMD_PIVOT`` + ``CMD_ROLLER`` (each also feeds the
 firmware's heartbeat watchdog; no PIVOT before the firmware has echoed where the pivots
 are, so nothing moves at start-up) and :meth:`McuDriver.hold` sends ``CMD_STOP``;
@@ -16,10 +17,15 @@ import math
 import time
 
 import serial
-
-from services.bridge_config import JointConfig, McuConfig
-from services.drivers import mcu_protocol as proto
-from services.drivers.base import DeviceFault, Driver, JointReading, JointTarget, open_error
+from rollerctl.services.bridge_config import JointConfig, McuConfig
+from rollerctl.services.drivers import mcu_protocol as proto
+from rollerctl.services.drivers.base import (
+    DeviceFault,
+    Driver,
+    JointReading,
+    JointTarget,
+    open_error,
+)
 
 
 class McuDriver(Driver):
