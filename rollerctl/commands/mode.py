@@ -5,7 +5,7 @@ Usage::
     rollerctl mode HHx [--transition-timeout 15] [--no-wait] [--timeout 2]
         [--connect tcp/127.0.0.1:PORT] [--prefix rollerctl/hand0]
 
-The mode is validated locally against :data:`rollerctl.messages.MODES`, then published on
+The mode is validated locally against :data:`rollerctl.configurations.MODES`, then published on
 ``{p}/cmd/mode`` as soon as a subscriber (the controller) matches (``--timeout``). The
 command then follows ``{p}/status/controller`` (:mod:`rollerctl.controller_status`): the
 goal accepted (the controller reports it as its goal; the command is re-sent every 0.5 s
