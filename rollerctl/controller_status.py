@@ -1,7 +1,8 @@
 """Reading ``status/controller``: active configuration, goal, QP status, transition progress.
 
 The controller service publishes (``services/controller.py``, ``ControllerService.status``)
-``detail = "<loop state>; mode <active>; goal <goal>; qp <status>"`` and the counters
+``detail = "<loop state>; mode <active>; goal <goal>; qp <status>"`` (further ``; ...``
+parts may follow, e.g. ``limited: ...``) and the counters
 ``transition_progress`` (0..1, 1 when settled) and ``mode_changes``. This is the contract
 that acknowledged mode changes rely on (docs/protocol.md, "Acknowledged mode changes");
 :func:`parse` reads it back.
@@ -15,7 +16,8 @@ from dataclasses import dataclass
 from rollerctl.messages import Status
 
 _DETAIL = re.compile(
-    r"^(?P<loop>.*?); mode (?P<active>\S+); goal (?P<goal>\S+); qp (?P<qp>\S+)\s*$"
+    r"^(?P<loop>.*?); mode (?P<active>[^;\s]+); goal (?P<goal>[^;\s]+); qp (?P<qp>[^;\s]+)"
+    r"\s*(?:;.*)?$"
 )
 SETTLED = 1.0 - 1e-3  # transition_progress at or above this: the transition is over
 

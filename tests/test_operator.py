@@ -155,6 +155,19 @@ def test_held_key_stays_active_through_the_repeat_delay_and_stops_after_release(
     assert spacemouse_axes([0.02, 1.3, -0.5, 0.0, 0.0, 0.2]) == [0.0, 1.0, -0.5, 0.0, 0.0, 0.2]
 
 
+@pytest.mark.parametrize("extra", ["", "; limited: T_Y 40 % (joint limit)"])
+def test_controller_status_is_read_with_or_without_further_parts(extra: str) -> None:
+    detail = f"running; mode VVV; goal HHx; qp solved{extra}"
+    st = parse(Status(component="controller", state="ok", detail=detail, counters={}))
+    assert st is not None and (st.loop, st.active, st.goal, st.qp) == (
+        "running",
+        "VVV",
+        "HHx",
+        "solved",
+    )
+    assert not st.reached("HHx") and st.reached("VVV") is False
+
+
 def test_teleop_keys_in_a_pty_turn_and_move_the_ball(hand: Hand) -> None:
     """Keys typed into a terminal: o turns +R_Z, w moves +T_Y, space stops, q quits."""
     master, slave = pty.openpty()
