@@ -147,7 +147,9 @@ class ControllerService:
         detail = f"{s.detail}; mode {s.configuration}; goal {self.loop.goal}; qp {s.qp_status}"
         if s.detail == "running" and s.limited:
             detail += f"; limited: {s.limited}"
-        counters |= {f"remainder_{a}": round(r, 6) for a, r in zip(AXES, s.remainder, strict=True)}
+        counters |= {
+            f"remainder_{a}": round(float(r), 6) for a, r in zip(AXES, s.remainder, strict=True)
+        }
         state = (
             "fault"
             if s.detail.startswith("fault")
