@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from rollerctl.messages import Status
 
 _DETAIL = re.compile(
-    r"^(?P<loop>.*?); mode (?P<active>[^;\s]+); goal (?P<goal>[^;\s]+); qp (?P<qp>[^;\s]+)"
+    r"^(?P<loop>.*?); mode (?P<active>[^;\s]+); goal (?P<goal>[^;\s]+); qp (?P<qp>[^;]*?)"
     r"\s*(?:;.*)?$"
 )
 SETTLED = 1.0 - 1e-3  # transition_progress at or above this: the transition is over

@@ -1,7 +1,7 @@
 """The operator's commands against a real sim and controller: `teleop` through a pty, `mode`.
 
-One sim and one controller (real processes, a free loopback port) serve the module; the
-tests run in file order: teleop in VVV, then the acknowledged switch to HHx.
+Each test gets a fresh sim and controller (real processes, a free loopback port): teleop in
+VVV, the acknowledged switch VVV -> HHx.
 """
 
 from __future__ import annotations
@@ -68,8 +68,9 @@ class Hand:
         self.procs.__exit__(None, None, None)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def hand(tmp_path_factory) -> Iterator[Hand]:
+    """A fresh hand per test (teleop may leave the grasp where the next test cannot start)."""
     system = Hand(tmp_path_factory.mktemp("operator"))
     try:
         yield system
@@ -155,16 +156,21 @@ def test_held_key_stays_active_through_the_repeat_delay_and_stops_after_release(
     assert spacemouse_axes([0.02, 1.3, -0.5, 0.0, 0.0, 0.2]) == [0.0, 1.0, -0.5, 0.0, 0.0, 0.2]
 
 
-@pytest.mark.parametrize("extra", ["", "; limited: T_Y 40 % (joint limit)"])
-def test_controller_status_is_read_with_or_without_further_parts(extra: str) -> None:
-    detail = f"running; mode VVV; goal HHx; qp solved{extra}"
+@pytest.mark.parametrize(
+    ("extra", "qp"),
+    [
+        ("solved", "solved"),
+        ("solved; limited: T_Y 40 % (joint limit)", "solved"),
+        (
+            "fault: finger 2 lost the object (press 0.00°)",
+            "fault: finger 2 lost the object (press 0.00°)",
+        ),
+    ],
+)
+def test_controller_status_is_read_with_or_without_further_parts(extra: str, qp: str) -> None:
+    detail = f"running; mode VVV; goal HHx; qp {extra}"
     st = parse(Status(component="controller", state="ok", detail=detail, counters={}))
-    assert st is not None and (st.loop, st.active, st.goal, st.qp) == (
-        "running",
-        "VVV",
-        "HHx",
-        "solved",
-    )
+    assert st is not None and (st.loop, st.active, st.goal, st.qp) == ("running", "VVV", "HHx", qp)
     assert not st.reached("HHx") and st.reached("VVV") is False
 
 

@@ -159,17 +159,17 @@ def _follow(
                     seen = status.received
                 pub.put(command)
                 sent_at = now
-            msg = status.get()
-            st = parse(msg) if msg is not None and status.received > seen else None
+            msg = status.get() if status.received > seen else None
+            if msg is not None and msg.detail.startswith("stopped"):
+                line.end()
+                _error(f"the controller stopped before {mode} was in force: {msg.detail}")
+                return 1
+            if msg is not None and msg.state == "fault":
+                line.end()
+                _error(f"controller fault: {msg.detail}")
+                return 1
+            st = parse(msg) if msg is not None else None
             if msg is not None and st is not None:
-                if msg.detail.startswith("stopped"):
-                    line.end()
-                    _error(f"the controller stopped before {mode} was in force: {msg.detail}")
-                    return 1
-                if msg.state == "fault":
-                    line.end()
-                    _error(f"controller fault: {msg.detail}")
-                    return 1
                 if accepted and st.goal != mode:
                     line.end()
                     _error(f"{mode} was replaced by another client's goal {st.goal}")
