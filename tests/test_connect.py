@@ -188,7 +188,10 @@ def test_version_through_python_m() -> None:
 
 def test_pybullet_banner_is_not_on_stdout() -> None:
     """PyBullet's build banner goes to stderr: stdout stays the program's own output."""
-    code = "from sim.scene import ObjectSpec, Scene; Scene(ObjectSpec.sphere(0.03, 0.05, 1.0))"
+    code = (
+        "from rollerctl.sim.scene import ObjectSpec, Scene; "
+        "Scene(ObjectSpec.sphere(0.03, 0.05, 1.0))"
+    )
     result = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60
     )
