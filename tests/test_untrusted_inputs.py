@@ -258,3 +258,33 @@ def test_a_forged_crush_command_from_the_owner_leaves_the_ball_in_the_hand(tmp_p
 def _angle_between(q1, q2) -> float:
     """Rotation angle [rad] between two unit quaternions (x-y-z-w)."""
     return 2.0 * math.acos(min(1.0, abs(float(np.dot(q1, q2)))))
+
+
+def test_a_forged_partial_joint_state_is_rejected_and_never_becomes_a_command(tmp_path):
+    """Three proximals at −0.5 rad, effort 0, at ~1 kHz on state/joints: counted, ball held.
+
+    Before: the tick failed on the missing joints and its hold command was built from that
+    same message (proximals sent open with effort 0): the ball fell 81 mm while status said ok.
+    """
+    hand = Hand(tmp_path)
+    try:
+        before = hand.ball()
+        forged = MessagePublisher(hand.session, hand.keys.state_joints)
+        fake = JointState(
+            name=["proximal_1", "proximal_2", "proximal_3"],
+            position=[-0.5, -0.5, -0.5],
+            velocity=[0.0] * 3,
+            effort=[0.0] * 3,
+        )
+        sent = flood(lambda: forged.put(fake), 0.001, 1.0)
+        moved_mm = 1e3 * np.linalg.norm(hand.ball() - before)
+        counters = hand.counters("controller")
+        print(
+            f"forged partial state/joints: {sent} sent, "
+            f"{counters.get('rejected_incomplete')} rejected, ball moved {moved_mm:.2f} mm"
+        )
+        assert counters.get("rejected_incomplete", 0) > 0
+        assert moved_mm < 2.0
+        assert hand.ball()[2] > 0.05  # still in the hand
+    finally:
+        hand.close()
