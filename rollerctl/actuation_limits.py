@@ -24,6 +24,8 @@ from collections.abc import Iterable, Mapping
 
 from rollerctl.params import limits_of
 
+__all__ = ["DEFAULT_GRIP_EFFORT_MAX_NM", "SlewLimiter", "clamp_effort"]
+
 #: Default grip ceiling [N·m]: 5x the controller's 0.1 N·m grip, 12 % of the XM430 stall.
 DEFAULT_GRIP_EFFORT_MAX_NM = 0.5
 

@@ -32,6 +32,24 @@ from rollerctl.grasp import ContactType, build_grasp
 from rollerctl.model import HandModel, index_of
 from rollerctl.params import NOMINAL_SPHERE, joint_name
 
+__all__ = [
+    "AXES",
+    "EXPECTED_DIFFERENCES",
+    "PAPER_TABLE_II",
+    "ROLE_CONTACT",
+    "AxisResult",
+    "classify",
+    "control_contact_types",
+    "dof_table",
+    "joint_basis",
+    "main",
+    "paper_kind",
+    "reachable_twists",
+    "render_configurations",
+    "render_table",
+    "variants",
+]
+
 AXES: tuple[str, ...] = ("TX", "TY", "TZ", "RX", "RY", "RZ")
 
 #: Table II of the paper: axis -> "pure", or "coupled:<axis>" (subscript of the ✓).

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
+__all__ = ["positive_float"]
+
 
 def positive_float(text: str) -> float:
     """A finite number > 0 (a radius, a mass, a rate, a timeout).

@@ -8,6 +8,8 @@ import sys
 from rollerctl import __version__
 from rollerctl.exceptions import RollerctlError, UsageError
 
+__all__ = ["COMMANDS", "EXTRAS", "main"]
+
 # name -> (module exposing ``main(argv) -> int``, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("rollerctl.commands.demo", "headless demo: sim + controller + scripted manipulation"),

@@ -33,6 +33,8 @@ import zenoh
 
 from rollerctl.messages import JointCommand
 
+__all__ = ["OWNER_COMPONENT", "CommandGate"]
+
 log = logging.getLogger("rollerctl.command_gate")
 
 #: The component whose liveliness token marks a commanding session alive.

@@ -24,6 +24,24 @@ from rollerctl.grasp import ContactType
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel, index_of
 from rollerctl.params import FINGERS, JOINT_NAMES, NOMINAL_SPHERE, joint_name
 
+__all__ = [
+    "CONFIGURATIONS",
+    "COUPLINGS",
+    "H_PIVOT_RAD",
+    "MODES",
+    "NOMINAL_RULES",
+    "P_NOMINAL_FRACTION",
+    "TWIST_AXES",
+    "Configuration",
+    "Grasp",
+    "NominalRule",
+    "configuration",
+    "coupling_weights",
+    "nominal_grasp",
+    "nominal_grasp_with",
+    "pivot_angle",
+]
+
 #: The manipulation configurations of the paper's Table II (``x`` = finger not used); the
 #: wire protocol's ``cmd/mode`` accepts exactly these names.
 MODES: tuple[str, ...] = ("HHx", "VVx", "PPx", "VVH", "VVV", "HHH")

@@ -24,6 +24,17 @@ from rollerctl.linalg import clamp, row_dot
 from rollerctl.model import HandModel
 from rollerctl.params import FINGERS
 
+__all__ = [
+    "Contact",
+    "ObjectShape",
+    "RollerContacts",
+    "Sphere",
+    "contacts",
+    "infinite_roller_gap",
+    "pose_from_position",
+    "solve_proximal",
+]
+
 
 @dataclass(frozen=True)
 class Contact:

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 from rollerctl.messages import Status
 
+__all__ = ["SETTLED", "ControllerStatus", "parse"]
+
 _DETAIL = re.compile(
     r"^(?P<loop>.*?); mode (?P<active>[^;\s]+); goal (?P<goal>[^;\s]+); qp (?P<qp>[^;]*?)"
     r"\s*(?:;.*)?$"

@@ -32,6 +32,29 @@ from rollerctl.configurations import configuration
 from rollerctl.exceptions import RollerctlError
 from rollerctl.messages import MODES
 
+__all__ = [
+    "ANGULAR_RAD_S",
+    "BOUNDS",
+    "CONTACT_GAP_M",
+    "LINEAR_M_S",
+    "MOTION_S",
+    "SETTLE_S",
+    "TRANSITION_MOTION",
+    "TRANSITION_TIMEOUT_S",
+    "Ball",
+    "Bounds",
+    "Cell",
+    "CellResult",
+    "Motion",
+    "Transition",
+    "all_transitions",
+    "parse_motion",
+    "parse_transition",
+    "run_cell",
+    "run_matrix",
+    "table_ii_motions",
+]
+
 #: Commanded magnitude of a translation [m/s] and of a rotation [rad/s].
 LINEAR_M_S = 0.01
 ANGULAR_RAD_S = 0.5

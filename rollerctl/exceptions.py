@@ -2,6 +2,19 @@
 
 from __future__ import annotations
 
+__all__ = [
+    "ContactError",
+    "MissingOptionalDependency",
+    "NoContactSolution",
+    "NoDisplay",
+    "NoGrasp",
+    "RollerctlError",
+    "SolverError",
+    "UnknownConfiguration",
+    "UsageError",
+    "ValidationError",
+]
+
 
 class RollerctlError(Exception):
     """Base class of every error rollerctl raises on purpose."""

@@ -32,6 +32,18 @@ from rollerctl.contact import Contact
 from rollerctl.linalg import skew
 from rollerctl.model import HandModel
 
+__all__ = [
+    "ContactType",
+    "GraspModel",
+    "build_grasp",
+    "contact_frame",
+    "object_point_map",
+    "object_point_maps",
+    "roller_point_jacobian",
+    "roller_point_jacobians",
+    "selection",
+]
+
 
 class ContactType(Enum):
     """Which relative velocity components a contact constrains to zero."""

@@ -32,6 +32,19 @@ from rollerctl.grasp import contact_frame, roller_point_jacobian
 from rollerctl.model import PROXIMAL_IDX, HandModel
 from rollerctl.params import FINGERS, NOMINAL_SPHERE
 
+__all__ = [
+    "GRAVITY_G",
+    "IDLE_PROXIMAL_EFFORT",
+    "STANDARD_GRAVITY",
+    "GripForce",
+    "grip_by_qp",
+    "grip_by_rule",
+    "grip_table",
+    "nominal_grip",
+    "rule_normal_force",
+    "uniform_grip",
+]
+
 STANDARD_GRAVITY = 9.80665  # [m/s²]
 GRAVITY_G = np.array([0.0, 0.0, -STANDARD_GRAVITY])
 #: Effort limit of a proximal that touches nothing (enough to move the finger, no more).

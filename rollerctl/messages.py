@@ -56,6 +56,40 @@ from rollerctl.configurations import MODES
 from rollerctl.exceptions import ValidationError
 from rollerctl.params import JOINT_NAMES, limits_of
 
+__all__ = [
+    "CHECK_REASONS",
+    "CONTACT_STATES",
+    "MAX_ANGULAR_RAD_S",
+    "MAX_CONTINUOUS_POSITION_RAD",
+    "MAX_FUTURE_SKEW_S",
+    "MAX_JOINT_EFFORT",
+    "MAX_JOINT_POSITION_RAD",
+    "MAX_JOINT_VELOCITY_RAD_S",
+    "MAX_LINEAR_M_S",
+    "MAX_NAME_LENGTH",
+    "MAX_OBJECT_ANGULAR_RAD_S",
+    "MAX_OBJECT_LINEAR_M_S",
+    "MAX_OBJECT_POSITION_M",
+    "MAX_PAYLOAD_BYTES",
+    "QUATERNION_NORM_TOLERANCE",
+    "REASONS",
+    "SOURCES",
+    "STAMP_WINDOWS",
+    "STATES",
+    "TWIST_MAX_AGE_S",
+    "GraspState",
+    "JointCommand",
+    "JointState",
+    "ModeCommand",
+    "ObjectState",
+    "RejectCounter",
+    "StampWindow",
+    "Status",
+    "Twist",
+    "decode",
+    "encode",
+]
+
 # Component health states carried by Status.
 STATES: tuple[str, ...] = ("ok", "degraded", "fault")
 # Object-state sources with a fixed meaning; any other non-empty name is a sensor.

@@ -20,6 +20,17 @@ import pinocchio as pin
 from rollerctl.params import FINGERS, HAND, JOINT_KINDS, JOINT_NAMES, HandParams, joint_name
 from rollerctl.urdf import URDF_PATH
 
+__all__ = [
+    "N_JOINTS",
+    "PIVOT_IDX",
+    "PROXIMAL_IDX",
+    "ROLLER_IDX",
+    "FingerIndices",
+    "HandModel",
+    "RollerKinematics",
+    "index_of",
+]
+
 N_JOINTS = len(JOINT_NAMES)
 
 

@@ -31,6 +31,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+__all__ = [
+    "FINGERS",
+    "HAND",
+    "JOINT_KINDS",
+    "JOINT_NAMES",
+    "NOMINAL_PROXIMAL_RAD",
+    "NOMINAL_SPHERE",
+    "PIVOT",
+    "PIVOT_EFFORT",
+    "PIVOT_SPEED_RAD_S",
+    "PROXIMAL",
+    "ROLLER",
+    "ActuatorLimits",
+    "HandParams",
+    "LinkInertia",
+    "SphereParams",
+    "joint_name",
+    "limits_of",
+]
+
 FINGERS: tuple[int, ...] = (1, 2, 3)
 
 

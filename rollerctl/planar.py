@@ -48,6 +48,37 @@ import numpy as np
 from rollerctl.exceptions import ContactError
 from rollerctl.params import HAND, HandParams
 
+__all__ = [
+    "H_PIVOT_RAD",
+    "MIRROR",
+    "PLANAR_FINGERS",
+    "ROLLER_AXIS_Y",
+    "X_G",
+    "Y_G",
+    "Z_G",
+    "FingerGeometry",
+    "PlanarRates",
+    "alpha_beta",
+    "ball_rotation_rate",
+    "between_rollers",
+    "finger_geometry",
+    "forward",
+    "forward_sign",
+    "forward_velocity",
+    "inverse",
+    "inverse_branches",
+    "inverse_finger",
+    "joint_rates",
+    "presses_toward_ball",
+    "proximal_rates",
+    "roller_centre",
+    "roller_centre_velocity",
+    "roller_rate",
+    "selection_rule_holds",
+    "theta_dc",
+    "theta_dc_rate",
+]
+
 X_G = np.array([1.0, 0.0, 0.0])
 Y_G = np.array([0.0, 1.0, 0.0])
 Z_G = np.array([0.0, 0.0, 1.0])

@@ -19,6 +19,8 @@ import logging
 import threading
 import time
 
+__all__ = ["RateLimitedLog"]
+
 
 class RateLimitedLog:
     """Log at most one line per key per ``interval_s``, counting the suppressed ones."""

@@ -10,6 +10,8 @@ import math
 
 import sdnotify
 
+__all__ = ["WATCHDOG_PERIOD_S", "SystemdNotifier"]
+
 WATCHDOG_PERIOD_S = 0.1  # [s] WATCHDOG=1 at most this often (WatchdogSec is in seconds)
 
 

@@ -72,6 +72,43 @@ import zenoh
 from rollerctl.exceptions import RollerctlError, UsageError, ValidationError
 from rollerctl.messages import STAMP_WINDOWS, RejectCounter, Status, decode, encode
 
+__all__ = [
+    "CONFIG_ENV",
+    "CONNECT_TIMEOUT_S",
+    "DEFAULT_ENDPOINT",
+    "DEFAULT_ENDPOINT_TRIES",
+    "DEFAULT_LISTEN",
+    "DEFAULT_PREFIX",
+    "ENDPOINT_ENV",
+    "STATUS_PERIOD_S",
+    "Check",
+    "ConnectError",
+    "DefaultEndpoint",
+    "Keys",
+    "Latest",
+    "LatestByKey",
+    "MessagePublisher",
+    "NetworkPolicyError",
+    "Node",
+    "NotAliveError",
+    "SessionConfig",
+    "StatusProvider",
+    "ZenohConfigError",
+    "add_zenoh_arguments",
+    "alive_components",
+    "bound_endpoints",
+    "check_loopback",
+    "config_from_args",
+    "default_endpoint",
+    "make_config",
+    "open_session",
+    "publish",
+    "sender_of",
+    "subscribe_latest",
+    "token_up",
+    "wait_alive",
+]
+
 DEFAULT_PREFIX = "rollerctl/hand0"
 DEFAULT_LISTEN = "tcp/127.0.0.1:0"
 #: Where processes started with no endpoint meet (docs/protocol.md, "A default loopback

@@ -14,6 +14,8 @@ from pathlib import Path
 
 from rollerctl.params import FINGERS, HAND, PIVOT, PROXIMAL, ROLLER, HandParams, joint_name
 
+__all__ = ["FINGER_YAW_RAD", "URDF_PATH", "finger_base_xyz", "generate", "main"]
+
 #: The URDF file: package data of ``rollerctl.description`` (the repository's ``urdf/``),
 #: installed as a plain file, so PyBullet and Pinocchio open it by path.
 URDF_PATH = Path(str(importlib.resources.files("rollerctl.description") / "roller_grasper.urdf"))

@@ -34,6 +34,27 @@ from rollerctl.messages import JointState, ObjectState, Twist
 from rollerctl.model import N_JOINTS, HandModel
 from rollerctl.params import JOINT_NAMES
 
+__all__ = [
+    "ARROW_M_PER_M_S",
+    "ARROW_M_PER_RAD_S",
+    "CAMERA_LOOK_AT_G",
+    "CAMERA_POSITION_G",
+    "COMMANDED_ANGULAR_RGB",
+    "COMMANDED_LINEAR_RGB",
+    "CONTACT_GAP_M",
+    "CONTACT_RGB",
+    "ESTIMATED_ANGULAR_RGB",
+    "ESTIMATED_LINEAR_RGB",
+    "ESTIMATE_ARROW_OFFSET_M",
+    "ESTIMATE_OPACITY",
+    "ESTIMATE_RGB",
+    "MIN_ARROW_M",
+    "NORMAL_LENGTH_M",
+    "TRUTH_RGB",
+    "Drawn",
+    "HandScene",
+]
+
 CONTACT_GAP_M = 0.002  # [m] a roller this close to the estimated surface is drawn in contact
 NORMAL_LENGTH_M = 0.02  # [m] drawn length of a contact normal
 ARROW_M_PER_M_S = 5.0  # [m per m/s] drawn length of a linear velocity (10 mm/s -> 50 mm)

@@ -44,6 +44,19 @@ from rollerctl.messages import JointCommand, JointState, Status
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 
+__all__ = [
+    "DEFAULT_CONFIG",
+    "LOG_INTERVAL_S",
+    "STOP_CYCLES",
+    "BridgeLoop",
+    "Clamped",
+    "RateMeter",
+    "build_drivers",
+    "clamp_command",
+    "main",
+    "run",
+]
+
 log = logging.getLogger("rollerctl.bridge")
 DEFAULT_CONFIG = "/etc/rollerctl/bridge.toml"
 STOP_CYCLES = 3  # stop commands sent on exit (one may be lost on a noisy line)

@@ -20,6 +20,17 @@ from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
 from rollerctl.exceptions import RollerctlError
 from rollerctl.params import FINGERS, JOINT_NAMES, ActuatorLimits, limits_of
 
+__all__ = [
+    "XM430_MAX_CURRENT_A",
+    "BridgeConfig",
+    "ConfigError",
+    "DynamixelConfig",
+    "JointConfig",
+    "McuConfig",
+    "load_config",
+    "parse_config",
+]
+
 XM430_MAX_CURRENT_A = 1193 * 2.69e-3  # Current Limit register maximum [A]
 
 

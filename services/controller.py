@@ -36,6 +36,8 @@ from rollerctl.params import NOMINAL_SPHERE
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Keys, Node, add_zenoh_arguments, config_from_args, token_up
 
+__all__ = ["COMPONENT", "ControllerService", "build_parser", "main"]
+
 COMPONENT = "controller"
 log = logging.getLogger("rollerctl.controller")
 

@@ -29,6 +29,8 @@ from rollerctl.messages import JointState
 from rollerctl.model import HandModel
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 
+__all__ = ["Lockstep", "Trace"]
+
 
 @dataclass
 class Trace:

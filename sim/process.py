@@ -56,6 +56,15 @@ from rollerctl.ratelimit import RateLimitedLog
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
 
+__all__ = [
+    "COMPONENT",
+    "MAX_CATCH_UP_STEPS",
+    "SimLoop",
+    "build_parser",
+    "main",
+    "targets_from_command",
+]
+
 log = logging.getLogger("rollerctl.sim")
 
 COMPONENT = "sim"

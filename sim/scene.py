@@ -57,6 +57,25 @@ from rollerctl.exceptions import NoDisplay
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE, limits_of
 from rollerctl.urdf import URDF_PATH
 
+__all__ = [
+    "COMMAND_TIMEOUT_S",
+    "CONTACT_SEARCH_M",
+    "DEFAULT_SQUEEZE_EFFORT",
+    "DEFAULT_SQUEEZE_RAD",
+    "GRAVITY_M_S2",
+    "OBJECT_BUILDERS",
+    "SETTLE_S",
+    "SOLVER_ITERATIONS",
+    "TIMESTEP_S",
+    "ContactParams",
+    "ContactSample",
+    "JointSample",
+    "JointTargets",
+    "ObjectSample",
+    "ObjectSpec",
+    "Scene",
+]
+
 
 @contextmanager
 def _stdout_to_stderr() -> Iterator[None]:

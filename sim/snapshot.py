@@ -21,6 +21,15 @@ import numpy as np
 import pybullet
 from rollerctl.sim.scene import ObjectSpec, Scene
 
+__all__ = [
+    "DEFAULT_CAMERA",
+    "Camera",
+    "render_png",
+    "render_scene",
+    "render_scene_png",
+    "write_png",
+]
+
 
 @dataclass(frozen=True)
 class Camera:

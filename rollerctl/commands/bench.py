@@ -35,6 +35,19 @@ from rollerctl.model import HandModel
 from rollerctl.params import FINGERS, JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.services.control_loop import ControlLoop
 
+__all__ = [
+    "BACKENDS",
+    "DEFAULT_PLANT_TYPES",
+    "DT",
+    "MOTIONS",
+    "PLANT_TYPES",
+    "benchmark",
+    "main",
+    "render",
+    "representative_plant",
+    "run",
+]
+
 DT = 0.001
 #: One representative motion per configuration (ν of the centre in G).
 MOTIONS: dict[str, np.ndarray] = {

@@ -38,6 +38,27 @@ from rollerctl.transport import (
     wait_alive,
 )
 
+__all__ = [
+    "AXIS_NAMES",
+    "DY_M",
+    "DZ_M",
+    "SCRIPT",
+    "V_M_S",
+    "W_RAD_S",
+    "Processes",
+    "Result",
+    "Segment",
+    "angular_rate",
+    "fig5_summary",
+    "free_port",
+    "main",
+    "measure",
+    "render_table",
+    "rotation_of",
+    "run_script",
+    "write_plots",
+]
+
 AXIS_NAMES = ("TX", "TY", "TZ", "RX", "RY", "RZ")
 
 

@@ -38,6 +38,22 @@ from rollerctl.evaluation import (
 )
 from rollerctl.exceptions import RollerctlError
 
+__all__ = [
+    "DEFAULT_FRICTIONS",
+    "DEFAULT_MASSES_KG",
+    "DEFAULT_RADII_M",
+    "HEADER",
+    "ball_tables",
+    "balls_from_args",
+    "build_parser",
+    "cells_from_args",
+    "main",
+    "progress_line",
+    "result_row",
+    "summary_matrix",
+    "write_heat_map",
+]
+
 DEFAULT_RADII_M = (0.020, 0.030, 0.045)
 DEFAULT_MASSES_KG = (0.020, 0.050, 0.200)
 DEFAULT_FRICTIONS = (0.5, 1.0)

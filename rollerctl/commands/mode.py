@@ -39,6 +39,8 @@ from rollerctl.transport import (
     open_session,
 )
 
+__all__ = ["POLL_S", "RESEND_S", "build_parser", "main"]
+
 RESEND_S = 0.5  # [s] the command is re-sent this often until the controller accepts it
 POLL_S = 0.05  # [s] status poll period
 

@@ -48,6 +48,8 @@ from rollerctl.transport import (
     open_session,
 )
 
+__all__ = ["Snapshot", "build_parser", "main"]
+
 _STATE_STYLE = {"ok": "green", "degraded": "yellow", "fault": "bold red"}
 
 

@@ -59,6 +59,25 @@ from rollerctl.transport import (
     open_session,
 )
 
+__all__ = [
+    "AXIS_KEYS",
+    "HELP",
+    "MODE_KEYS",
+    "PUBLISH_HZ",
+    "REDRAW_S",
+    "REPEAT_HOLD_S",
+    "SPACEMOUSE_DEADBAND",
+    "SPEED_STEP",
+    "STOP_REPEATS",
+    "HeldAxes",
+    "Speeds",
+    "Teleop",
+    "build_parser",
+    "main",
+    "open_spacemouse",
+    "spacemouse_axes",
+]
+
 PUBLISH_HZ = 50.0  # [Hz] twist rate while an axis is active (controller watchdog 0.2 s)
 REPEAT_HOLD_S = 0.15  # [s] an axis stays active this long after a key repeat
 STOP_REPEATS = 3  # zero twists sent when the last axis goes idle

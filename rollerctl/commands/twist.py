@@ -37,6 +37,8 @@ from rollerctl.transport import (
     wait_alive,
 )
 
+__all__ = ["CONTROLLER_STALE_S", "STOP_REPEATS", "build_parser", "main"]
+
 STOP_REPEATS = 3  # zero twists sent at the end (one may be lost; the controller also times out)
 CONTROLLER_STALE_S = 0.2  # [s] the controller's default cmd/twist timeout (DESIGN.md, Safety)
 

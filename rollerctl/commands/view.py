@@ -55,6 +55,25 @@ from rollerctl.transport import (
     config_from_args,
 )
 
+__all__ = [
+    "AXES",
+    "COMMAND_FRESH_S",
+    "DEFAULT_HOST",
+    "DEFAULT_PORT",
+    "LOOP_PERIOD_S",
+    "SLIDER_ANGULAR_RAD_S",
+    "SLIDER_LINEAR_MM_S",
+    "STALE_S",
+    "STOP_REPEATS",
+    "TEXT_EVERY_FRAMES",
+    "TWIST_RATE_HZ",
+    "ControlPanel",
+    "View",
+    "build_parser",
+    "main",
+    "status_markdown",
+]
+
 if TYPE_CHECKING:
     import viser
 

@@ -51,6 +51,17 @@ from rollerctl.transport import (
 )
 from rollerctl.urdf import generate as generate_urdf
 
+__all__ = [
+    "COMPONENT",
+    "DEFAULT_NAMESPACE",
+    "DEFAULT_NODE",
+    "LOOP_PERIOD_S",
+    "STALE_JOINTS_S",
+    "Adapter",
+    "build_parser",
+    "main",
+]
+
 COMPONENT = "ros"
 DEFAULT_NAMESPACE = "/rollerctl"
 DEFAULT_NODE = "roller_grasper"

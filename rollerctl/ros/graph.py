@@ -31,6 +31,8 @@ from rollerctl.messages import RejectCounter
 from rollerctl.ros import rmw_zenoh as rz
 from rollerctl.ros import types
 
+__all__ = ["HEARTBEAT_PERIOD_S", "RosCallback", "RosNode", "RosPublisher", "RosSubscription"]
+
 log = logging.getLogger(__name__)
 
 HEARTBEAT_PERIOD_S = 0.5  # rmw_zenoh's sample-miss heartbeat of RELIABLE + TRANSIENT_LOCAL

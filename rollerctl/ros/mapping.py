@@ -39,6 +39,27 @@ from rollerctl.exceptions import ValidationError
 from rollerctl.ros import rmw_zenoh as rz
 from rollerctl.ros import types as t
 
+__all__ = [
+    "ADAPTER_OUTPUTS",
+    "DIAGNOSTIC_LEVELS",
+    "OBJECT_FRAME",
+    "PALM_FRAME",
+    "ROBOT_DESCRIPTION",
+    "ROUTES",
+    "Route",
+    "diagnostics",
+    "fallback_topic",
+    "joint_state",
+    "mode_command",
+    "mode_from_ros",
+    "object_pose_twist",
+    "object_with_tf",
+    "qos_of",
+    "route_for",
+    "twist_command",
+    "twist_from_ros",
+]
+
 PALM_FRAME = "palm"  # the URDF's root link: the palm frame G
 OBJECT_FRAME = "object"
 DIAGNOSTIC_LEVELS = {"ok": 0, "degraded": 1, "fault": 2}  # DiagnosticStatus OK / WARN / ERROR

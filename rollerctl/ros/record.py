@@ -47,6 +47,17 @@ from rollerctl.transport import (
 )
 from rollerctl.urdf import generate as generate_urdf
 
+__all__ = [
+    "CHANNEL_CAPACITY",
+    "DEFAULT_TIME",
+    "POLL_PERIOD_S",
+    "PROGRESS_PERIOD_S",
+    "McapRecorder",
+    "build_parser",
+    "main",
+    "offered_qos_profiles",
+]
+
 try:
     from mcap.writer import CompressionType, Writer
     from rosbags.interfaces import (

@@ -38,6 +38,31 @@ import zenoh.ext
 
 from rollerctl.exceptions import MissingOptionalDependency, RollerctlError
 
+__all__ = [
+    "ADMIN_SPACE",
+    "DEFAULT_DOMAIN_ID",
+    "GID_SIZE",
+    "LATCHED_QOS",
+    "MAX_DOMAIN_ID",
+    "ROUTER_ENDPOINT",
+    "SENSOR_QOS",
+    "TF_QOS",
+    "Attachment",
+    "Endpoint",
+    "QoS",
+    "RosNameError",
+    "Sequencer",
+    "check_name",
+    "check_namespace",
+    "dds_type_name",
+    "domain_id_from_env",
+    "fully_qualified",
+    "gid_of",
+    "mangle",
+    "node_token",
+    "topic_keyexpr",
+]
+
 try:
     import xxhash
 except ImportError as error:  # pragma: no cover - the ros extra installs it

@@ -19,6 +19,35 @@ from typing import Any
 
 from rollerctl.exceptions import MissingOptionalDependency
 
+__all__ = [
+    "DIAGNOSTIC_ARRAY",
+    "JOINT_STATE",
+    "POSE_STAMPED",
+    "STORE",
+    "STRING",
+    "TF_MESSAGE",
+    "TWIST_STAMPED",
+    "TYPES",
+    "DiagnosticStatus",
+    "Header",
+    "KeyValue",
+    "Point",
+    "Pose",
+    "Quaternion",
+    "Time",
+    "Transform",
+    "TransformStamped",
+    "Twist",
+    "Vector3",
+    "decode",
+    "encode",
+    "header",
+    "msgdef",
+    "seconds_of",
+    "stamp_of",
+    "type_hash",
+]
+
 try:
     from rosbags.typesys import Stores, get_typestore
 except ImportError as error:  # pragma: no cover - the ros extra installs it

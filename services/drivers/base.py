@@ -22,6 +22,16 @@ from dataclasses import dataclass
 
 from rollerctl.exceptions import RollerctlError
 
+__all__ = [
+    "DeviceFault",
+    "Driver",
+    "JointMap",
+    "JointReading",
+    "JointTarget",
+    "finite_or",
+    "open_error",
+]
+
 
 class DeviceFault(RollerctlError):
     """A device did not do what it was told; ``device`` names it, ``joints`` are affected."""

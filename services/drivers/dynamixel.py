@@ -42,6 +42,15 @@ from rollerctl.services.drivers.base import (
     open_error,
 )
 
+__all__ = [
+    "COMM_SUCCESS",
+    "PROTOCOL_VERSION",
+    "READ_WAIT_S",
+    "SETUP_ATTEMPTS",
+    "DynamixelDriver",
+    "usb_latency_timer_path",
+]
+
 log = logging.getLogger(__name__)
 PROTOCOL_VERSION = 2.0
 COMM_SUCCESS = dynamixel_sdk.COMM_SUCCESS

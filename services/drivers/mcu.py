@@ -27,6 +27,8 @@ from rollerctl.services.drivers.base import (
     open_error,
 )
 
+__all__ = ["McuDriver"]
+
 
 class McuDriver(Driver):
     """Pivots (position) and rollers (velocity) of the three fingers."""

@@ -17,6 +17,40 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+__all__ = [
+    "CMD_CLEAR_FAULTS",
+    "CMD_HEARTBEAT",
+    "CMD_PIVOT",
+    "CMD_ROLLER",
+    "CMD_STOP",
+    "CRC_BYTES",
+    "FAULT_BAD_FRAME",
+    "FAULT_ENCODER",
+    "FAULT_HEARTBEAT_LOST",
+    "FAULT_NAMES",
+    "FAULT_PIVOT_CLAMPED",
+    "FAULT_ROLLER_OVERCURRENT",
+    "FAULT_SEVERE",
+    "FAULT_STOPPED",
+    "HEADER_BYTES",
+    "I16_MAX",
+    "MAX_PAYLOAD",
+    "N_CHANNELS",
+    "SOF",
+    "TELEMETRY_BYTES",
+    "TELEMETRY_FORMAT",
+    "TLM_STATE",
+    "Frame",
+    "FrameParser",
+    "Telemetry",
+    "crc16_ccitt",
+    "decode_telemetry",
+    "encode",
+    "encode_pivot",
+    "encode_roller",
+    "fault_names",
+]
+
 SOF = b"\xa5\x5a"
 HEADER_BYTES = 5  # SOF(2) + LEN + SEQ + TYPE
 CRC_BYTES = 2

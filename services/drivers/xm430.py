@@ -8,6 +8,46 @@ from __future__ import annotations
 
 import math
 
+__all__ = [
+    "BUS_WATCHDOG",
+    "BUS_WATCHDOG_TRIPPED",
+    "BUS_WATCHDOG_UNIT_MS",
+    "CURRENT_LIMIT",
+    "CURRENT_UNIT_A",
+    "GOAL_CURRENT",
+    "GOAL_POSITION",
+    "HARDWARE_ERRORS",
+    "HARDWARE_ERROR_STATUS",
+    "INDIRECT_ADDRESS_1",
+    "INDIRECT_DATA_1",
+    "MAX_POSITION_LIMIT",
+    "MIN_POSITION_LIMIT",
+    "MODEL_NUMBER",
+    "MODEL_XM430_W350",
+    "OPERATING_MODE",
+    "OPERATING_MODE_CURRENT_BASED_POSITION",
+    "POSITION_CENTER",
+    "PRESENT_CURRENT",
+    "PRESENT_POSITION",
+    "PRESENT_VELOCITY",
+    "PULSES_PER_REV",
+    "READ_BLOCK",
+    "READ_BYTES",
+    "READ_FIELDS",
+    "RETURN_DELAY_TIME",
+    "TORQUE_ENABLE",
+    "VELOCITY_UNIT_RAD_S",
+    "WRITE_BLOCK",
+    "WRITE_BYTES",
+    "WRITE_FIELDS",
+    "amps_to_units",
+    "hardware_error_names",
+    "indirect_addresses",
+    "pulse_to_rad",
+    "rad_to_pulse",
+    "signed",
+]
+
 # EEPROM area
 MODEL_NUMBER = 0  # 2 bytes; XM430-W350 = 1020
 RETURN_DELAY_TIME = 9  # 1 byte, unit 2 µs (default 250 = 500 µs)
