@@ -273,6 +273,10 @@ class ObjectState(msgspec.Struct, kw_only=True):
     angular: list[float]  # [rad/s]
     source: str  # "odometry" | "feedback" | "sim" | a sensor name
     stamp: float = msgspec.field(default_factory=time.time)  # [s]
+    #: False while the sender does not know the orientation (the controller's estimate
+    #: after a start or restart, until a measured pose or a reset sets it): the orientation
+    #: field is then only where the integration started.
+    orientation_known: bool = True
 
     def __post_init__(self) -> None:
         _vector("position", self.position, 3)

@@ -98,6 +98,7 @@ class TickOutput:
     command: JointCommand | None
     diagnostics: Diagnostics | None
     measured: bool = False  # an external pose measurement was blended in this tick
+    orientation_known: bool = True  # the controller knows the estimate's orientation
 
     def grasp_state(self, stamp: float) -> GraspState | None:
         """``state/grasp`` from the tick's grasp health (None before the first judgement)."""
@@ -127,6 +128,7 @@ class TickOutput:
             angular=self.diagnostics.twist[3:].tolist(),
             source="feedback" if self.measured else "odometry",
             stamp=stamp,
+            orientation_known=self.orientation_known,
         )
 
 
@@ -276,7 +278,7 @@ class ControlLoop:
             out = self._hold(
                 diag.status if diag.status.startswith("fault") else f"qp {diag.status}"
             )
-            return TickOutput(out.command, diag, measured is not None)
+            return TickOutput(out.command, diag, measured is not None, ctl.orientation_known)
         stamp = self.wall_clock()
         cmd = JointCommand(
             name=list(command.names),
@@ -289,7 +291,7 @@ class ControlLoop:
         s.ticks += 1
         s.detail = "running"
         s.record_tick_us((time.perf_counter() - t0) * 1e6)
-        return TickOutput(cmd, diag, measured is not None)
+        return TickOutput(cmd, diag, measured is not None, ctl.orientation_known)
 
     def _accept(self, state: JointState, received_s: float) -> MeasuredJoints | None:
         """The measured joints of a complete, plausible state (None: rejected and counted)."""

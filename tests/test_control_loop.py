@@ -178,3 +178,27 @@ def test_an_axis_the_configuration_cannot_produce_is_reported_limited(setup):
     assert "R_Z" not in loop.stats.limited  # the possible axis is delivered
     tick(loop, clock, theta, np.array([0, 0, 0, 0, 0, 0.5]))
     assert loop.stats.limited == ""
+
+
+def test_the_estimate_says_when_its_orientation_is_unknown(setup):
+    """Started on the assumed grasp: orientation unknown; a measured pose makes it known."""
+    import pinocchio as pin
+
+    from rollerctl.messages import ObjectState
+
+    clock, ctl, loop, theta = setup
+    out = tick(loop, clock, theta)
+    assert out.object_state(0.0).orientation_known is False
+    pose = ctl.object_pose_G
+    measured = ObjectState(
+        position=pose.translation.tolist(),
+        orientation=[0.0, 0.0, 0.0, 1.0],
+        linear=[0.0] * 3,
+        angular=[0.0] * 3,
+        source="mocap",
+    )
+    clock.now_s += PERIOD_S
+    out = loop.tick(state(theta), clock.now_s, None, clock.now_s, measured)
+    assert out.object_state(0.0).orientation_known is True
+    ctl.reset(pin.SE3(pose), "VVV")
+    assert ctl.orientation_known

@@ -85,6 +85,9 @@ class Controller:
         self.shape = shape or Sphere(NOMINAL_SPHERE.radius)
         radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
         self.layout = make_layout(self.model, configuration_name, configuration_name, settings)
+        #: Whether the estimate's orientation is known: only from a given pose, a measured
+        #: one (``correct``) or a ``reset``, never from the assumed nominal grasp.
+        self.orientation_known = object_pose_G is not None
         if object_pose_G is None:
             grasp = nominal_grasp(self.layout.goal, radius, self.model)
             object_pose_G = pin.SE3(np.eye(3), grasp.object_position_G.copy())
@@ -145,6 +148,7 @@ class Controller:
     def reset(self, object_pose_G: pin.SE3, configuration_name: str | None = None) -> None:
         """Restart the estimate (and optionally the configuration) from a known pose."""
         self.odometry.reset(object_pose_G)
+        self.orientation_known = True
         if configuration_name is not None:
             self.layout = self.layout_for(configuration_name, configuration_name)
         self.last_problem = None
@@ -160,8 +164,9 @@ class Controller:
         self.grasp_monitor.reset()
 
     def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
-        """Blend an external object pose measurement into the estimate."""
+        """Blend an external object pose measurement into the estimate (orientation known)."""
         self.odometry.correct(measured_pose_G, gain)
+        self.orientation_known = True
 
     def contact_fingers(self) -> tuple[int, ...]:
         """Fingers touching the object (driving or supporting) in the current layout."""
