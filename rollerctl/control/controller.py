@@ -27,7 +27,7 @@ from rollerctl.control.grip import GripTable
 from rollerctl.control.interface import Command, JointState, Target
 from rollerctl.control.layout import Layout, make_layout
 from rollerctl.control.problem import QPProblem, assemble
-from rollerctl.control.roles import CONTROL_ROLES, DRIVING, TOUCHING
+from rollerctl.control.roles import CONTROL_ROLES, DRIVING
 from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.control.solvers import QPSolver, make_solver
 from rollerctl.control.transition import TransitionProgress
@@ -170,7 +170,7 @@ class Controller:
 
     def contact_fingers(self) -> tuple[int, ...]:
         """Fingers touching the object (driving or supporting) in the current layout."""
-        return tuple(i for i, r in self.layout.roles.items() if r in TOUCHING)
+        return self.layout.pressing
 
     def step(
         self, joint_state: JointState, target: Target, elapsed_s: float, horizon_s: float

@@ -38,7 +38,7 @@ from rollerctl.control.terms import (
     TwistTracking,
 )
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel
-from rollerctl.params import FINGERS
+from rollerctl.params import FINGERS, JOINT_NAMES
 
 __all__ = ["Layout", "make_layout"]
 
@@ -72,21 +72,12 @@ class Layout:
     #: finger's spin), the supports' linear rows, the spin of contacts that may slip.
     odometry_tiers: tuple[np.ndarray, ...]
     pressing: tuple[int, ...]  # fingers whose proximal presses into the object
+    free: np.ndarray  # (9,) bool: joints without a fixed-rate row
 
     @property
     def in_transition(self) -> bool:
         """True while going from one configuration to another."""
         return self.source != self.goal
-
-    @property
-    def drive_fingers(self) -> tuple[int, ...]:
-        """Fingers whose no-slip rows drive the object (odometry's primary rows)."""
-        return tuple(i for i in FINGERS if self.roles[i] in DRIVING)
-
-    @property
-    def support_fingers(self) -> tuple[int, ...]:
-        """Support fingers (odometry's secondary rows)."""
-        return tuple(i for i in FINGERS if self.roles[i] is Role.SUPPORT)
 
 
 def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSettings) -> Layout:
@@ -202,4 +193,5 @@ def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSett
         approach=approach,
         odometry_tiers=tuple(np.array(t, dtype=int) for t in tiers),
         pressing=tuple(i for i in fingers if roles[i] in PRESSING),
+        free=~np.isin(np.arange(len(JOINT_NAMES)), [f.joint for f in fixed]),
     )

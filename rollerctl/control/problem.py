@@ -23,7 +23,7 @@ from rollerctl.control.limits import Box
 from rollerctl.control.roles import Role
 from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.model import PROXIMAL_IDX, HandModel
-from rollerctl.params import FINGERS, JOINT_NAMES
+from rollerctl.params import FINGERS
 
 __all__ = ["QPProblem", "assemble", "build_problem"]
 
@@ -59,9 +59,8 @@ class QPProblem:
 
     @property
     def free(self) -> np.ndarray:
-        """(9,) bool: joints without a fixed-rate row."""
-        fixed = [JOINT_NAMES.index(lab[4:]) for lab in self.eq_labels if lab.startswith("fix/")]
-        return ~np.isin(np.arange(N_Q), fixed)
+        """(9,) bool: joints without a fixed-rate row (the layout's)."""
+        return self.layout.free
 
     def odometry_rows(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """No-slip rows ``J θ̇ = Gᵀ ν`` for the estimate, tier by tier: [(J, Gᵀ), ...].

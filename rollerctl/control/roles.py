@@ -16,7 +16,6 @@ __all__ = [
     "CONTROL_ROLES",
     "DRIVING",
     "PRESSING",
-    "TOUCHING",
     "Role",
     "pivot_targets",
     "transition_roles",
@@ -58,10 +57,9 @@ if set(CONTROL_ROLES) != set(MODES):  # pragma: no cover - a data error
 
 #: Roles whose linear no-slip rows are hard: they move the object.
 DRIVING = frozenset({Role.DRIVE, Role.DRIVE_TORSION, Role.DRIVE_POINT})
-#: Roles whose proximal presses into the object (a preload on its target).
+#: Roles whose proximal presses into the object (a preload on its target); these fingers
+#: are on the object, and the contact fit uses them.
 PRESSING = DRIVING | {Role.SUPPORT}
-#: Roles that keep a finger on the object (the contact fit uses them).
-TOUCHING = PRESSING
 
 
 def transition_roles(source: str, goal: str) -> dict[int, Role]:
