@@ -159,9 +159,15 @@ class Controller:
         self.clear_fault()
 
     def clear_fault(self) -> None:
-        """Manipulate again after a fault (the grasp is judged afresh)."""
+        """Manipulate again after a fault: the grasp is judged afresh.
+
+        The joint references restart from the measurement (a fault's holds left the fingers
+        on their last targets, with no press to judge), so the next command presses again.
+        """
         self.fault = None
         self.grasp_monitor.reset()
+        self.reference.reset()
+        self._expected_press[:] = 0.0
 
     def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
         """Blend an external object pose measurement into the estimate (orientation known)."""
@@ -284,8 +290,10 @@ class Controller:
             if problem.layout.roles[i] in DRIVING:
                 slip[i - 1] = speed[k]
         # While one finger of an opposed pair yields, the other pushes the object along and
-        # may run onto its own target without losing it: the press says nothing then.
-        expected = self._expected_press if self.yielding.fraction.max() < 0.05 else np.zeros(3)
+        # may run onto its own target without losing it; during a transition the pivots
+        # turn and the fingers' targets lead or lag them: the press says nothing then.
+        judged = self.yielding.fraction.max() < 0.05 and not self.layout.in_transition
+        expected = self._expected_press if judged else np.zeros(3)
         return self.grasp_monitor.update(press, expected, slip, elapsed_s)
 
     def _fit_contacts(self, rollers) -> None:

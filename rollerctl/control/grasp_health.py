@@ -6,9 +6,10 @@
 - **Lost**: the finger reaches its target, because nothing stops it any more. A pressing
   finger whose press (target − measured, toward the object) stays below
   ``loss_press_fraction`` of the press it should have for ``loss_time_s`` has lost the
-  object. While a finger yields (:mod:`rollerctl.control.yielding`) no finger is judged: the
-  yielding one has no press to lose, and the opposite one pushes the object along and may
-  run onto its own target while still on it.
+  object. While a finger yields (:mod:`rollerctl.control.yielding`) or a transition runs, no
+  finger is judged: the yielding one has no press to lose, the opposite one pushes the
+  object along and may run onto its own target while still on it, and turning pivots make
+  the targets lead or lag.
 - **Slipping**: the measured joint rates disagree with the estimated object twist at the
   contact (the no-slip residual of the estimate's rows) by more than ``slip_speed_m_s`` for
   ``slip_time_s``.

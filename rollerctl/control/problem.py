@@ -77,7 +77,7 @@ class QPProblem:
     def pivot_error_rad(self) -> float:
         """Largest |target − θ| over the pivots with a target (a transition's distance)."""
         theta = self.context.theta_rad
-        return max((abs(t - theta[j]) for j, t in self.layout.pivot_errors), default=0.0)
+        return max((abs(t - float(theta[j])) for j, t in self.layout.pivot_errors), default=0.0)
 
     @property
     def approach_gap_m(self) -> float:

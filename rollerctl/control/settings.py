@@ -68,8 +68,8 @@ class ControllerSettings:
     #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
     #: below this fraction of its commanded press for loss_time_s has lost the object; a
     #: contact whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.
-    loss_press_fraction: float = 0.3
-    loss_time_s: float = 0.04
+    loss_press_fraction: float = 0.25
+    loss_time_s: float = 0.06
     slip_speed_m_s: float = 0.005
     slip_time_s: float = 0.05
     #: The QP solver of the hot path: "daqp" (dual active set, DAQP's workspace) or
