@@ -20,6 +20,7 @@ import numpy as np
 
 from rollerctl.configurations import (
     MODES,
+    PAPER_TABLE_II,
     Configuration,
     Grasp,
     configuration,
@@ -51,16 +52,6 @@ __all__ = [
 ]
 
 AXES: tuple[str, ...] = ("TX", "TY", "TZ", "RX", "RY", "RZ")
-
-#: Table II of the paper: axis -> "pure", or "coupled:<axis>" (subscript of the ✓).
-PAPER_TABLE_II: dict[str, dict[str, str]] = {
-    "HHx": {"TX": "pure", "TZ": "pure", "RY": "pure"},
-    "VVx": {"TX": "coupled:RY", "TY": "pure", "RY": "coupled:TX", "RZ": "pure"},
-    "PPx": {"RX": "pure"},
-    "VVH": {"TY": "pure", "TZ": "coupled:RX", "RX": "coupled:TZ"},
-    "VVV": {"TY": "pure", "RZ": "pure"},
-    "HHH": {"TZ": "pure"},
-}
 
 _SUPPORT_DRAG = (
     "finger 3 is a support (CONTROL_ROLES): it constrains only its normal velocity (its "

@@ -30,6 +30,7 @@ __all__ = [
     "H_PIVOT_RAD",
     "MODES",
     "NOMINAL_RULES",
+    "PAPER_TABLE_II",
     "P_NOMINAL_FRACTION",
     "TWIST_AXES",
     "Configuration",
@@ -113,6 +114,16 @@ COUPLINGS: dict[str, dict[str, tuple[str, ...]]] = {
     "VVH": {"TZ": ("RX",), "RX": ("TZ",)},
 }
 TWIST_AXES: tuple[str, ...] = ("TX", "TY", "TZ", "RX", "RY", "RZ")
+
+#: Table II of the paper: axis -> "pure", or "coupled:<axis>" (subscript of the ✓).
+PAPER_TABLE_II: dict[str, dict[str, str]] = {
+    "HHx": {"TX": "pure", "TZ": "pure", "RY": "pure"},
+    "VVx": {"TX": "coupled:RY", "TY": "pure", "RY": "coupled:TX", "RZ": "pure"},
+    "PPx": {"RX": "pure"},
+    "VVH": {"TY": "pure", "TZ": "coupled:RX", "RX": "coupled:TZ"},
+    "VVV": {"TY": "pure", "RZ": "pure"},
+    "HHH": {"TZ": "pure"},
+}
 
 
 def coupling_weights(

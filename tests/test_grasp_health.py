@@ -53,6 +53,23 @@ def test_no_false_alarm_through_a_transition():
     assert loop.controller.active == "VVV"
 
 
+def test_at_rest_after_a_transition_the_ball_stays_put_and_no_finger_is_lost():
+    """VVV → HHx, then 8 s at zero twist: the centre held within 0.1 mm, no fault.
+
+    Two saturated fingers leave the ball in a neutral equilibrium; without the centre hold
+    it drifts toward finger 1 (1.8 mm in 10 s) until finger 2 reaches its target.
+    """
+    loop = Lockstep("VVV")
+    loop.mode = "HHx"
+    t, status = run_until_fault(loop, np.zeros(6), 3.0)
+    assert t is None and loop.controller.active == "HHx", status
+    start = np.array(loop.scene.object_state().position_m)
+    t, status = run_until_fault(loop, np.zeros(6), 8.0)
+    assert t is None, status
+    drift_m = np.linalg.norm(np.array(loop.scene.object_state().position_m) - start)
+    assert drift_m < 1e-4, drift_m
+
+
 def test_a_removed_object_is_reported_within_0_2_s_and_the_rollers_stop():
     """The ball taken out of the hand: fault within 0.2 s, naming the fingers; rollers stop."""
     loop = Lockstep("VVV")

@@ -250,7 +250,8 @@ def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> No
     assert {r["mode"] for r in rows} == {"VVV", "HHx", "PPx", "VVH", "HHH"}
     for r in rows:
         assert r["held"], r
-        assert_rate(r["achieved"], r["commanded"])
+        assert not r["controller"].startswith("fault"), r
+        assert RATE_LOW <= r["achieved"] / r["commanded"] <= RATE_HIGH, r
     fig5 = json.loads((out / "fig5.json").read_text())
     assert fig5["centre_return_mm"] < 3.0
     # Δz(1/R₁ − 1/R₂) is steep in R₂ (4–8 mm, measured from the centre's offset, which a

@@ -7,7 +7,8 @@ the sim's ground truth (``sim/object``) only measures. For each segment the tabl
 commanded and achieved twist component, the error, the drift of the ball's centre off the
 commanded motion, and whether the grasp held. Plots of commanded vs achieved twist and a
 contact sheet of the hand in each configuration go to ``--out``. Exit status 1 if the grasp
-was lost, 2 if the processes did not come up.
+was lost or the controller reported a fault during a segment, 2 if the processes did not
+come up.
 """
 
 from __future__ import annotations
@@ -123,6 +124,8 @@ class Result:
     first: ObjectState | None = field(default=None, repr=False)
     last: ObjectState | None = field(default=None, repr=False)
     mean_position_G: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: The worst controller status seen during the segment ("ok", or "fault: …").
+    controller: str = "ok"
 
 
 def free_port() -> int:
@@ -312,8 +315,9 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
                     mode = seg.mode
                     _hold(twist_pub, args.transition_s)
                 _progress(f"[{n}/{len(SCRIPT)}] {seg.label} for {seg.duration_s:.2f} s")
-                samples = _drive(twist_pub, truth, seg)
+                samples, worst = _drive(twist_pub, truth, status, seg)
                 results.append(measure(seg, samples, start_G))
+                results[-1].controller = worst
                 _hold(twist_pub, 0.3)
             _capture(snapshots, mode, joints.get(), truth.get())
             last_status = status.get()
@@ -327,8 +331,15 @@ def _hold(pub: MessagePublisher, duration_s: float) -> None:
         time.sleep(0.02)
 
 
-def _drive(pub: MessagePublisher, truth, seg: Segment) -> list[tuple[float, ObjectState]]:
+_SEVERITY = {"ok": 0, "degraded": 1, "fault": 2}
+
+
+def _drive(
+    pub: MessagePublisher, truth, status, seg: Segment
+) -> tuple[list[tuple[float, ObjectState]], str]:
+    """Command the segment's twist; the ground-truth samples and the worst status seen."""
     samples: list[tuple[float, ObjectState]] = []
+    worst: Status | None = None
     lin, ang = list(seg.twist_G[:3]), list(seg.twist_G[3:])
     end = time.monotonic() + seg.duration_s
     while (now := time.monotonic()) < end:
@@ -336,11 +347,16 @@ def _drive(pub: MessagePublisher, truth, seg: Segment) -> list[tuple[float, Obje
         obj = truth.get()
         if obj is not None:
             samples.append((now, obj))
+        st = status.get()
+        if st is not None and (worst is None or _SEVERITY[st.state] > _SEVERITY[worst.state]):
+            worst = st
         time.sleep(0.02)
     obj = truth.get()
     if obj is not None:
         samples.append((time.monotonic(), obj))
-    return samples
+    if worst is None or worst.state == "ok":
+        return samples, "ok"
+    return samples, f"{worst.state}: {worst.detail}"
 
 
 def _capture(snapshots, mode, joints: JointState | None, obj: ObjectState | None) -> None:
@@ -362,6 +378,7 @@ def render_table(results: list[Result]) -> str:
             f"{r.label:<12} {r.axis:<4} {r.commanded * scale:>7.3f} {unit:<5}"
             f"{r.achieved * scale:>7.3f} {unit:<5}{r.error_pct:>7.1f}% {r.drift_mm:>6.2f} mm "
             f"{'yes' if r.held else 'NO':>5}"
+            + ("" if r.controller == "ok" else f"  controller {r.controller}")
         )
     return "\n".join(lines)
 
@@ -413,7 +430,7 @@ def write_plots(results: list[Result], snapshots: dict, out: Path) -> list[Path]
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the demo; exit 1 if the grasp was lost."""
+    """Run the demo; exit 1 if the grasp was lost or the controller faulted."""
     p = argparse.ArgumentParser(prog="rollerctl demo", description=__doc__.split("\n")[0])
     p.add_argument("--out", default="demo_out", help="output folder (plots, logs, results)")
     p.add_argument("--prefix", default="rollerctl/demo", help="key prefix of this demo")
@@ -438,7 +455,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print()
     print(render_table(results))
-    keep = ("label", "mode", "axis", "commanded", "achieved", "error_pct", "drift_mm", "held")
+    keep = (
+        "label", "mode", "axis", "commanded", "achieved", "error_pct", "drift_mm", "held",
+        "controller",
+    )  # fmt: skip
     rows = [{k: getattr(r, k) for k in keep} for r in results]
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     for path in write_plots(results, extra["snapshots"], out):
@@ -457,8 +477,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.record:
         print(f"wrote {out / 'run.mcap'} (every key as ROS 2 messages; docs/ros2.md)")
     lost = [r.label for r in results if not r.held]
+    faults = [f"{r.label} ({r.controller})" for r in results if r.controller.startswith("fault")]
+    if faults:
+        print(f"controller FAULT during: {'; '.join(faults)}")
     if lost:
         print(f"grasp LOST during: {', '.join(lost)}")
+    if lost or faults:
         return 1
     print("grasp held through every segment")
     return 0

@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import ObjectShape, Sphere
+from rollerctl.control.centre_hold import CentreHold, held_axes
 from rollerctl.control.command import JointReference, joint_command
 from rollerctl.control.context import N_NU, N_Q, TickContext
 from rollerctl.control.diagnostics import Diagnostics
@@ -106,6 +107,11 @@ class Controller:
         )
         self.reference = JointReference(settings.reference_band_rad)
         self.yielding = Yielding(settings)
+        self.centre_hold = CentreHold(
+            settings.centre_hold_gain_1_s,
+            settings.centre_hold_band_m,
+            settings.centre_hold_speed_m_s,
+        )
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
         self.last_command: Command | None = None
@@ -167,6 +173,7 @@ class Controller:
         self.fault = None
         self.grasp_monitor.reset()
         self.reference.reset()
+        self.centre_hold.reset()
         self._expected_press[:] = 0.0
 
     def correct(self, measured_pose_G: pin.SE3, gain: float = 0.1) -> None:
@@ -215,10 +222,12 @@ class Controller:
             if health.lost and self.fault is None:
                 self.fault = health.reason
         if self.fault is not None:
+            self.centre_hold.reset()
             return self._safe(theta, f"fault: {self.fault}", target, grasp=health)
         self.model.update(theta)
         rollers = self.model.roller_kinematics()
         self._fit_contacts(rollers)
+        held = self._hold_centre(target, twist_d)
         t1 = clock()
         try:
             ctx = TickContext.build(
@@ -231,7 +240,7 @@ class Controller:
                 horizon_s,
             )
             t2 = clock()
-            problem = assemble(ctx, self.layout, target)
+            problem = assemble(ctx, self.layout, held)
         except ContactError as exc:
             return self._safe(theta, f"contact: {exc}", target)
         self.last_problem = problem
@@ -295,6 +304,21 @@ class Controller:
         judged = self.yielding.fraction.max() < 0.05 and not self.layout.in_transition
         expected = self._expected_press if judged else np.zeros(3)
         return self.grasp_monitor.update(press, expected, slip, elapsed_s)
+
+    def _hold_centre(self, target: Target, twist_d: np.ndarray) -> Target:
+        """The target with the centre hold's correction: at rest, outside a transition.
+
+        A commanded motion is left to the QP and the yielding policy (held, the centre's
+        correction would trade the commanded rotation of HHx's R_Y against the translation
+        its estimate reads); the reference restarts when the hand comes to rest.
+        """
+        if self.layout.in_transition or twist_d.any():
+            self.centre_hold.reset()
+            return target
+        fix = self.centre_hold.correction(self.odometry.pose_G.translation, held_axes(self.goal))
+        if not fix.any():
+            return target
+        return Target(np.concatenate((fix, twist_d[3:])), target.configuration, target.weights)
 
     def _fit_contacts(self, rollers) -> None:
         """Move the estimated centre toward the one the measured contacts imply.

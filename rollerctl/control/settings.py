@@ -65,6 +65,13 @@ class ControllerSettings:
     contact_fit_gain: float = 1.0
     #: Gauss-Newton steps of that fit per tick (it runs every tick: one step keeps up).
     contact_fit_iterations: int = 1
+    #: Centre hold (rollerctl.control.centre_hold): at rest, the estimated centre is
+    #: brought back to where the hand stopped along the configuration's pure translation
+    #: axes, with this gain [1/s], its reference within the band of the estimate [m], the
+    #: correction within the speed [m/s]; a gain of 0 disables it.
+    centre_hold_gain_1_s: float = 5.0
+    centre_hold_band_m: float = 0.002
+    centre_hold_speed_m_s: float = 0.003
     #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
     #: below this fraction of its commanded press for loss_time_s has lost the object; a
     #: contact whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.
