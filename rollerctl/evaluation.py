@@ -29,6 +29,8 @@ import numpy as np
 
 from rollerctl.analysis import AXES, PAPER_TABLE_II
 from rollerctl.configurations import configuration
+from rollerctl.control.centre_hold import held_axes
+from rollerctl.control.centring import needs_centring
 from rollerctl.exceptions import RollerctlError
 from rollerctl.messages import MODES
 
@@ -218,7 +220,8 @@ class CellResult:
     lost_fingers: list[int] = field(default_factory=list)
     dropped: bool = False  # fewer than two rollers touch the ball at some checkpoint
     transition_s: float | None = None  # None: no transition, or not finished
-    centre_move_mm: float | None = None  # during the switch
+    centre_move_mm: float | None = None  # during the switch, off its planned move
+    planned_move_mm: float = 0.0  # the centring before a turn (rollerctl.control.centring)
     statuses: list[str] = field(default_factory=list)  # controller statuses seen
     wall_s: float = 0.0
 
@@ -251,7 +254,9 @@ class CellResult:
             elif self.transition_s > bounds.transition_s:
                 out.append(f"switch {self.transition_s:.1f} s")
             if self.centre_move_mm is not None and self.centre_move_mm > bounds.centre_move_mm:
-                out.append(f"centre moved {self.centre_move_mm:.1f} mm")
+                plan = self.planned_move_mm
+                planned = f" off its planned {plan:.1f}" if plan else ""
+                out.append(f"centre moved {self.centre_move_mm:.1f} mm{planned}")
         if any(s != "solved" for s in self.statuses):
             out.append("status " + "/".join(s for s in self.statuses if s != "solved"))
         return out
@@ -301,6 +306,13 @@ def _checkpoint(loop, trace, config_name: str, result: CellResult) -> None:
 def _run_transition(loop, transition: Transition, result: CellResult) -> None:
     """Switch to the goal at zero twist (10 ms chunks until settled), then its motion."""
     start = np.array(loop.scene.object_state().position_m)
+    planned = start.copy()
+    if needs_centring(transition.source, transition.goal):
+        controller = loop.controller
+        axes = held_axes(transition.source)
+        shift = controller.turn_centre_G() - controller.object_pose_G.translation
+        planned += np.where(axes, shift, 0.0)
+        result.planned_move_mm = 1e3 * float(np.linalg.norm(planned - start))
     t0 = loop.scene.time_s
     chunk_s = 5 * loop.dt_s
     traces = []
@@ -311,7 +323,7 @@ def _run_transition(loop, transition: Transition, result: CellResult) -> None:
             k = trace.settled.index(True)
             result.transition_s = trace.t_s[k] - t0
             break
-    result.centre_move_mm = 1e3 * float(np.linalg.norm(traces[-1].position_G[-1] - start))
+    result.centre_move_mm = 1e3 * float(np.linalg.norm(traces[-1].position_G[-1] - planned))
     result.statuses = _statuses(*traces)
     _checkpoint(loop, traces[-1], transition.goal, result)
     if result.transition_s is not None:

@@ -171,7 +171,8 @@ def ball_tables(results: list[CellResult]) -> str:
     lines = [
         f"bounds: achieved ±{BOUNDS.achieved_pct:g} %, estimate ≤ {BOUNDS.position_mm:g} mm "
         f"and ≤ {BOUNDS.orientation_deg:g}°, held; switch ≤ {BOUNDS.transition_s:g} s, "
-        f"centre move ≤ {BOUNDS.centre_move_mm:g} mm"
+        f"centre move ≤ {BOUNDS.centre_move_mm:g} mm (off the planned centring before a "
+        "turn from H, if any)"
     ]
     for ball in dict.fromkeys(r.ball for r in results):
         rows = [r for r in results if r.ball == ball]

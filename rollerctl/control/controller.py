@@ -20,6 +20,7 @@ import pinocchio as pin
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import ObjectShape, Sphere
 from rollerctl.control.centre_hold import CentreHold, held_axes
+from rollerctl.control.centring import CENTRE_CONFIGURATION, Centring, needs_centring
 from rollerctl.control.command import JointReference, joint_command
 from rollerctl.control.context import N_NU, N_Q, TickContext
 from rollerctl.control.diagnostics import Diagnostics
@@ -32,7 +33,7 @@ from rollerctl.control.roles import CONTROL_ROLES, DRIVING
 from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.control.solvers import QPSolver, make_solver
 from rollerctl.control.transition import TransitionProgress
-from rollerctl.control.yielding import Yielding
+from rollerctl.control.yielding import Yielding, opposed_fingers
 from rollerctl.estimation import fit_centre
 from rollerctl.exceptions import ContactError
 from rollerctl.grasp_force import grip_table
@@ -112,6 +113,10 @@ class Controller:
             settings.centre_hold_band_m,
             settings.centre_hold_speed_m_s,
         )
+        #: The centring stage of the transition under way, if it has one.
+        self.centring: Centring | None = None
+        self._centred = False  # the running transition started with a centring stage
+        self._turn_centre_G: np.ndarray | None = None
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
         self.last_command: Command | None = None
@@ -130,7 +135,7 @@ class Controller:
     @property
     def goal(self) -> str:
         """The goal configuration."""
-        return self.layout.goal
+        return self.centring.goal if self.centring is not None else self.layout.goal
 
     @property
     def object_pose_G(self) -> pin.SE3:
@@ -157,6 +162,7 @@ class Controller:
         self.orientation_known = True
         if configuration_name is not None:
             self.layout = self.layout_for(configuration_name, configuration_name)
+            self.centring = None
         self.last_problem = None
         self.last_command = None
         self._expected_press[:] = 0.0
@@ -213,8 +219,7 @@ class Controller:
         clock = time.perf_counter
         t0 = clock()
         if target.configuration != self.goal:  # a new transition (or its cancellation)
-            self.layout = self.layout_for(self.active, target.configuration)
-            self.progress.restart()
+            self._begin_transition(target.configuration)
         health = None
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
             self.odometry.integrate(self.last_problem.odometry_rows(), theta_dot, elapsed_s)
@@ -227,7 +232,7 @@ class Controller:
         self.model.update(theta)
         rollers = self.model.roller_kinematics()
         self._fit_contacts(rollers)
-        held = self._hold_centre(target, twist_d)
+        held = self._centre(target, twist_d, elapsed_s)
         t1 = clock()
         try:
             ctx = TickContext.build(
@@ -251,11 +256,15 @@ class Controller:
         if x is None or not np.isfinite(x).all():
             return self._safe(theta, solution.status, target, solution.iterations)
         x = clamp(x, problem.lb, problem.ub)
-        progress, reached = (1.0, True)
-        if self.layout.in_transition:
+        progress = 1.0
+        if self.centring is not None:
+            progress = 0.5 * self.centring.fraction
+        elif self.layout.in_transition:
             progress, reached = self.progress.update(
                 problem.pivot_error_rad, problem.approach_gap_m
             )
+            if self._centred:
+                progress = 0.5 + 0.5 * progress
             if reached:
                 self.layout = self.layout_for(self.goal, self.goal)
         q_dot, nu = x[:N_Q], x[N_Q:]
@@ -303,7 +312,49 @@ class Controller:
         # turn and the fingers' targets lead or lag them: the press says nothing then.
         judged = self.yielding.fraction.max() < 0.05 and not self.layout.in_transition
         expected = self._expected_press if judged else np.zeros(3)
-        return self.grasp_monitor.update(press, expected, slip, elapsed_s)
+        opposed = opposed_fingers(ctx.contacts, self.settings.opposed_cos)
+        return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed)
+
+    def _begin_transition(self, goal: str) -> None:
+        """Toward ``goal`` from the active configuration: centring first where it must."""
+        self.progress.restart()
+        self.centring = None
+        self._centred = goal != self.active and needs_centring(self.active, goal)
+        if not self._centred:
+            self.layout = self.layout_for(self.active, goal)
+            return
+        s = self.settings
+        self.layout = self.layout_for(self.active, self.active)
+        self.centring = Centring(
+            goal,
+            self.turn_centre_G(),
+            held_axes(self.active),
+            s.centring_gain_1_s,
+            s.centring_speed_m_s,
+            s.centring_tolerance_m,
+            s.centring_timeout_s,
+        )
+
+    def turn_centre_G(self) -> np.ndarray:
+        """Where the centre is on fingers 1 and 2's pivot axes [m] (G), for this object."""
+        if self._turn_centre_G is None:
+            radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
+            grasp = nominal_grasp(CENTRE_CONFIGURATION, radius, self.model)
+            self._turn_centre_G = grasp.object_position_G.copy()
+        return self._turn_centre_G
+
+    def _centre(self, target: Target, twist_d: np.ndarray, elapsed_s: float) -> Target:
+        """The target the QP tracks: the centring stage's, or the user's with the hold."""
+        if self.centring is None:
+            return self._hold_centre(target, twist_d)
+        velocity, ready = self.centring.update(self.odometry.pose_G.translation, elapsed_s)
+        if ready:  # the pivots turn from here (the user's twist, zero while they wait)
+            self.layout = self.layout_for(self.active, self.centring.goal)
+            self.centring = None
+            self.centre_hold.reset()
+            return target
+        twist = np.concatenate((velocity, np.zeros(3)))
+        return Target(twist, target.configuration, None)
 
     def _hold_centre(self, target: Target, twist_d: np.ndarray) -> Target:
         """The target with the centre hold's correction: at rest, outside a transition.

@@ -6,10 +6,14 @@
 - **Lost**: the finger reaches its target, because nothing stops it any more. A pressing
   finger whose press (target − measured, toward the object) stays below
   ``loss_press_fraction`` of the press it should have for ``loss_time_s`` has lost the
-  object. While a finger yields (:mod:`rollerctl.control.yielding`) or a transition runs, no
-  finger is judged: the yielding one has no press to lose, the opposite one pushes the
-  object along and may run onto its own target while still on it, and turning pivots make
-  the targets lead or lag.
+  object — unless a finger opposite it is still blocked by the object. Two saturated
+  fingers leave the object in a neutral equilibrium, and it drifts until one of them stands
+  on its target: that one then holds the position, stiffly, and the opposite one's press
+  says the object is still between them (one side holds the position, the other the force,
+  :mod:`rollerctl.control.yielding`). An object gone from between them lets both close.
+  While a finger yields or a transition runs, no finger is judged: the yielding one has no
+  press to lose, the opposite one pushes the object along and may run onto its own target
+  while still on it, and turning pivots make the targets lead or lag.
 - **Slipping**: the measured joint rates disagree with the estimated object twist at the
   contact (the no-slip residual of the estimate's rows) by more than ``slip_speed_m_s`` for
   ``slip_time_s``.
@@ -68,6 +72,7 @@ class GraspMonitor:
         expected_press_rad: np.ndarray,
         slip_m_s: np.ndarray,
         elapsed_s: float,
+        opposed: np.ndarray | None = None,
     ) -> GraspHealth:
         """This tick's health.
 
@@ -77,10 +82,15 @@ class GraspMonitor:
             expected_press_rad: the press each finger was commanded (0: not pressing).
             slip_m_s: per finger (3), the no-slip residual speed of its contact (NaN: none).
             elapsed_s: time since the last update [s].
+            opposed: (3, 3) per pair of fingers, whether their contacts oppose each other
+                (None: no pair does).
         """
         s = self.settings
         judged = expected_press_rad > 0.25 * s.preload_rad
         low = judged & (press_rad < s.loss_press_fraction * expected_press_rad)
+        if opposed is not None:  # a finger on its target, the object against an opposite one
+            blocked = judged & ~low
+            low &= ~(opposed & blocked[None, :]).any(axis=1)
         self._low_s = np.where(low, self._low_s + elapsed_s, 0.0)
         slipping = slip_m_s > s.slip_speed_m_s  # NaN (no contact) compares False
         self._slip_s = np.where(slipping, self._slip_s + elapsed_s, 0.0)

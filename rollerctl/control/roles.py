@@ -66,11 +66,13 @@ def transition_roles(source: str, goal: str) -> dict[int, Role]:
     """Roles while going from ``source`` to ``goal`` (equal names: the settled roles).
 
     A finger used by both keeps the goal's role, except that fingers whose pivots turn
-    together (two or more rollers changing between V, H and P) are soft fingers while they
-    do: their pivots turn the object through the contacts' torsional friction, which the
-    estimate must follow. One pivot turning alone (finger 3 into VVH) does not turn the
-    object against the others' friction. A finger used only by the goal approaches, and one
-    the goal does not use opens.
+    together (two or more rollers changing between V, H and P) have their spin lightly
+    priced while they do (``DRIVE_TORSION``): a pivot turn spins its roller about the
+    contact normal, and the object cannot follow several such spins at once. Priced as a
+    soft finger's (``DRIVE``), the spins made the QP move the proximals against them and
+    the object with them: 48 mm in VVV → HHH, the estimate 44° off; with torsional slip,
+    0.4 mm and 0.2°. One pivot turning alone (finger 3 into VVH) keeps the goal's role. A
+    finger used only by the goal approaches, and one the goal does not use opens.
     """
     src, dst = CONTROL_ROLES[source], CONTROL_ROLES[goal]
     if source == goal:
@@ -85,7 +87,7 @@ def transition_roles(source: str, goal: str) -> dict[int, Role]:
     for i in FINGERS:
         used_src, used_dst = src[i] is not Role.OPEN, dst[i] is not Role.OPEN
         if used_src and used_dst:
-            out[i] = Role.DRIVE if i in turning and len(turning) >= 2 else dst[i]
+            out[i] = Role.DRIVE_TORSION if i in turning and len(turning) >= 2 else dst[i]
         elif used_dst:
             out[i] = Role.APPROACH
         else:

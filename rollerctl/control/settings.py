@@ -72,6 +72,13 @@ class ControllerSettings:
     centre_hold_gain_1_s: float = 5.0
     centre_hold_band_m: float = 0.002
     centre_hold_speed_m_s: float = 0.003
+    #: Centring before a turn (rollerctl.control.centring): the centre approaches the
+    #: point on fingers 1 and 2's pivot axes with this gain [1/s], within the speed [m/s],
+    #: until within the tolerance [m]; the pivots turn after the timeout [s] anyway.
+    centring_gain_1_s: float = 5.0
+    centring_speed_m_s: float = 0.02
+    centring_tolerance_m: float = 5e-4
+    centring_timeout_s: float = 2.0
     #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
     #: below this fraction of its commanded press for loss_time_s has lost the object; a
     #: contact whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.

@@ -19,7 +19,7 @@ from rollerctl.control.settings import ControllerSettings
 from rollerctl.linalg import clamp, row_dot, skew
 from rollerctl.params import FINGERS
 
-__all__ = ["Yielding", "approach_speeds_m_s", "horizontal_directions"]
+__all__ = ["Yielding", "approach_speeds_m_s", "horizontal_directions", "opposed_fingers"]
 
 
 def horizontal_directions(normals_G: np.ndarray) -> np.ndarray:
@@ -32,6 +32,15 @@ def horizontal_directions(normals_G: np.ndarray) -> np.ndarray:
     flat = normals_G * np.array([1.0, 1.0, 0.0])
     norm = np.sqrt(row_dot(flat, flat))
     return flat / np.maximum(norm, 1e-9)[:, None]
+
+
+def opposed_fingers(contacts: RollerContacts, opposed_cos: float) -> np.ndarray:
+    """(3, 3) per pair of fingers (index finger − 1): do their contacts squeeze each other?"""
+    out = np.zeros((len(FINGERS), len(FINGERS)), dtype=bool)
+    idx = np.array(contacts.fingers, dtype=int) - 1
+    squeeze = horizontal_directions(contacts.normal_G)
+    out[np.ix_(idx, idx)] = squeeze @ squeeze.T < opposed_cos
+    return out
 
 
 def approach_speeds_m_s(

@@ -1,0 +1,79 @@
+"""Centring before a turn: the object brought onto fingers 1 and 2's pivot axes first.
+
+A pivot turns its roller about the pivot axis. With the object's centre on that axis (and
+the contact at mid-roller) the turn only spins the roller about the contact normal, and the
+object stays where it is; off the axis the contact sweeps an arc and the object must move
+with it. HH× holds the ball 18.6 mm above that point (its contacts 27° above the rollers'
+line, R 30 mm), and turning fingers 1 and 2 from there toward V rolled it 24 mm along Y
+and out of the hand (HH× → VV×, HHH → VV×), or left the transition unfinished (HH× → VVV).
+So a transition in which fingers 1 and 2 turn from H, while finger 3 is off the object at
+either end, first moves the centre, in the source configuration, to where VV× holds it
+(the point on both pivot axes at the ball's radius), then turns the pivots.
+
+With finger 3 on the object at both ends (HHH → VVV, HHH → VVH) the centre stays: lowering
+the ball in HHH takes it off finger 3's roller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rollerctl.configurations import configuration
+from rollerctl.linalg import clamp
+
+__all__ = ["CENTRE_CONFIGURATION", "Centring", "needs_centring"]
+
+#: The configuration whose nominal grasp puts the centre on fingers 1 and 2's pivot axes.
+CENTRE_CONFIGURATION = "VVx"
+
+
+def needs_centring(source: str, goal: str) -> bool:
+    """Whether the transition ``source`` → ``goal`` centres the object first."""
+    src, dst = configuration(source).roles, configuration(goal).roles
+    from_h = all(src[i] == "H" and dst[i] in ("V", "P") for i in (1, 2))
+    return from_h and (src[3] is None or dst[3] is None)
+
+
+@dataclass
+class Centring:
+    """The centring stage of one transition: move the centre to ``centre_G`` [m].
+
+    Attributes:
+        goal: the transition's goal, started once the centre is there.
+        centre_G: where the centre must be before the pivots turn [m] (G).
+        axes: mask (3) of the linear axes the source configuration moves.
+        gain_1_s: approach gain [1/s]; speed_m_s bounds the approach.
+        tolerance_m: the centre is there below this distance (on ``axes``).
+        timeout_s: the turn starts after this anyway (the centre not reachable).
+    """
+
+    goal: str
+    centre_G: np.ndarray
+    axes: np.ndarray
+    gain_1_s: float
+    speed_m_s: float
+    tolerance_m: float
+    timeout_s: float
+    elapsed_s: float = 0.0
+    distance_m: float = 0.0  # the last distance to the centre [m]
+    start_m: float | None = None  # the first distance [m]
+
+    def update(self, estimate_G: np.ndarray, elapsed_s: float) -> tuple[np.ndarray, bool]:
+        """(the linear velocity to command [m/s] (3, G), whether the turn may start)."""
+        self.elapsed_s += elapsed_s
+        error = np.where(self.axes, self.centre_G - estimate_G, 0.0)
+        self.distance_m = distance = float(np.linalg.norm(error))
+        if self.start_m is None:
+            self.start_m = distance
+        if distance <= self.tolerance_m or self.elapsed_s >= self.timeout_s:
+            return np.zeros(3), True
+        return clamp(self.gain_1_s * error, -self.speed_m_s, self.speed_m_s), False
+
+    @property
+    def fraction(self) -> float:
+        """How much of the way to the centre is done (0..1)."""
+        if not self.start_m:
+            return 0.0
+        return min(max(1.0 - self.distance_m / self.start_m, 0.0), 1.0)
