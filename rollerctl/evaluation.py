@@ -30,7 +30,7 @@ import numpy as np
 from rollerctl.analysis import AXES, PAPER_TABLE_II
 from rollerctl.configurations import configuration
 from rollerctl.control.centre_hold import held_axes
-from rollerctl.control.centring import needs_centring
+from rollerctl.control.centring import needs_centring, needs_settling
 from rollerctl.exceptions import RollerctlError
 from rollerctl.messages import MODES
 
@@ -221,7 +221,7 @@ class CellResult:
     dropped: bool = False  # fewer than two rollers touch the ball at some checkpoint
     transition_s: float | None = None  # None: no transition, or not finished
     centre_move_mm: float | None = None  # during the switch, off its planned move
-    planned_move_mm: float = 0.0  # the centring before a turn (rollerctl.control.centring)
+    planned_move_mm: float = 0.0  # the switch's centring stages (rollerctl.control.centring)
     statuses: list[str] = field(default_factory=list)  # controller statuses seen
     wall_s: float = 0.0
 
@@ -306,13 +306,17 @@ def _checkpoint(loop, trace, config_name: str, result: CellResult) -> None:
 def _run_transition(loop, transition: Transition, result: CellResult) -> None:
     """Switch to the goal at zero twist (10 ms chunks until settled), then its motion."""
     start = np.array(loop.scene.object_state().position_m)
-    planned = start.copy()
+    controller = loop.controller
+    estimate = controller.object_pose_G.translation.copy()
+    planned = estimate.copy()  # where the stages of the switch take the centre
     if needs_centring(transition.source, transition.goal):
-        controller = loop.controller
         axes = held_axes(transition.source)
-        shift = controller.turn_centre_G() - controller.object_pose_G.translation
-        planned += np.where(axes, shift, 0.0)
-        result.planned_move_mm = 1e3 * float(np.linalg.norm(planned - start))
+        planned = np.where(axes, controller.turn_centre_G(), planned)
+    if needs_settling(transition.source, transition.goal):
+        axes = held_axes(transition.goal)
+        planned = np.where(axes, controller.nominal_centre_G(transition.goal), planned)
+    result.planned_move_mm = 1e3 * float(np.linalg.norm(planned - estimate))
+    planned += start - estimate  # in the ground truth's terms
     t0 = loop.scene.time_s
     chunk_s = 5 * loop.dt_s
     traces = []

@@ -165,5 +165,5 @@ class Lockstep:
             trace.twist_qp.append(diag.twist.copy() if diag is not None else np.zeros(6))
             trace.status.append(diag.status if diag is not None else "no command")
             trace.configuration.append(self.controller.active)
-            trace.settled.append(self.controller.active == self.controller.goal)
+            trace.settled.append(self.controller.settled)
         return trace

@@ -34,3 +34,33 @@ def test_a_turn_from_h_first_brings_the_centre_onto_the_pivot_axes(cell, planned
     r = run_cell(NOMINAL, parse_transition(cell))
     assert r.planned_move_mm == pytest.approx(planned_mm, abs=0.5), r
     assert r.centre_move_mm < BOUNDS.centre_move_mm, r
+
+
+def test_a_switch_into_vvh_ends_off_the_x_axis_at_its_nominal_centre():
+    """VVV → VVH: the ball on the X axis is moved 6 mm toward finger 3, VVH's T_Y after it."""
+    r = run_cell(NOMINAL, parse_transition("VVV>VVH"))
+    assert r.planned_move_mm == pytest.approx(6.0, abs=0.5), r
+    assert r.centre_move_mm < 1.0, r
+    assert r.achieved_pct == pytest.approx(100.0, abs=BOUNDS.achieved_pct), r
+
+
+def test_progress_runs_through_the_stages_and_the_goal_is_active_only_at_the_end():
+    """HH× → VVH: centre, turn, settle; progress climbs through each third, active at 1."""
+    import numpy as np
+    from rollerctl.sim.lockstep import Lockstep
+
+    loop = Lockstep("HHx")
+    loop.mode = "VVH"
+    progress, active = [], []
+    for _ in range(2500):  # 5 s
+        diag = loop.tick(np.zeros(6))
+        progress.append(diag.progress)
+        active.append(diag.active)
+        if diag.active:
+            break
+    assert active[-1] and not any(active[:-1])
+    assert progress[-1] == 1.0
+    for lo, hi in ((0.0, 1 / 3), (1 / 3, 2 / 3), (2 / 3, 1.0)):
+        assert any(lo < p < hi for p in progress), (lo, hi)
+    assert min(np.diff(progress)) > -0.05  # no stage starts progress over
+    assert loop.controller.goal == "VVH" and loop.controller.settled

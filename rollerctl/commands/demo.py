@@ -96,8 +96,8 @@ SCRIPT: tuple[Segment, ...] = (
     _seg("HHx", "HHx R_Y", "RY", W_RAD_S, 2.0),
     # From H, the synchronised pivots turn toward V: R_X about −X (the pivots' range).
     _seg("PPx", "PPx R_X", "RX", -W_RAD_S, 1.5),
-    # VVH: the ball off the X axis toward finger 3, then the Fig. 5 circuit.
-    _seg("VVH", "VVH T_Y +", "TY", V_M_S, 0.6),
+    # VVH: the switch leaves the ball off the X axis toward finger 3 (VVH's nominal 6 mm),
+    # then the Fig. 5 circuit.
     _seg("VVH", "Fig.5 +dy", "TY", V_M_S, DY_M / V_M_S),
     _seg("VVH", "Fig.5 +dz", "TZ", V_M_S, DZ_M / V_M_S),
     _seg("VVH", "Fig.5 -dy", "TY", -V_M_S, DY_M / V_M_S),

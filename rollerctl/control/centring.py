@@ -12,6 +12,11 @@ either end, first moves the centre, in the source configuration, to where VV× h
 
 With finger 3 on the object at both ends (HHH → VVV, HHH → VVH) the centre stays: lowering
 the ball in HHH takes it off finger 3's roller.
+
+The same motion closes a transition into VVH ("settle"): VVH holds the ball off the X axis
+toward finger 3 (Fig. 5), and a switch from a grasp on the axis (VVV, VV×, PP×) leaves it
+near y = 0, where the contacts of fingers 1 and 2 no longer push it onto finger 3. The ball
+is moved, in VVH along its pure axis, to VVH's nominal centre.
 """
 
 from __future__ import annotations
@@ -23,7 +28,13 @@ import numpy as np
 from rollerctl.configurations import configuration
 from rollerctl.linalg import clamp
 
-__all__ = ["CENTRE_CONFIGURATION", "Centring", "needs_centring"]
+__all__ = [
+    "CENTRE_CONFIGURATION",
+    "SETTLED_CENTRES",
+    "Centring",
+    "needs_centring",
+    "needs_settling",
+]
 
 #: The configuration whose nominal grasp puts the centre on fingers 1 and 2's pivot axes.
 CENTRE_CONFIGURATION = "VVx"
@@ -34,6 +45,18 @@ def needs_centring(source: str, goal: str) -> bool:
     src, dst = configuration(source).roles, configuration(goal).roles
     from_h = all(src[i] == "H" and dst[i] in ("V", "P") for i in (1, 2))
     return from_h and (src[3] is None or dst[3] is None)
+
+
+#: Goals whose nominal centre a transition ends at (the "settle" stage), and why.
+SETTLED_CENTRES: dict[str, str] = {
+    "VVH": "the ball off the X axis toward finger 3 (Fig. 5): near y = 0 the contacts of "
+    "fingers 1 and 2 stop pushing it onto finger 3, and R_X by T_Z has no lever",
+}
+
+
+def needs_settling(source: str, goal: str) -> bool:
+    """Whether the transition ``source`` → ``goal`` ends by moving to the goal's centre."""
+    return source != goal and goal in SETTLED_CENTRES
 
 
 @dataclass

@@ -20,7 +20,12 @@ import pinocchio as pin
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import ObjectShape, Sphere
 from rollerctl.control.centre_hold import CentreHold, held_axes
-from rollerctl.control.centring import CENTRE_CONFIGURATION, Centring, needs_centring
+from rollerctl.control.centring import (
+    CENTRE_CONFIGURATION,
+    Centring,
+    needs_centring,
+    needs_settling,
+)
 from rollerctl.control.command import JointReference, joint_command
 from rollerctl.control.context import N_NU, N_Q, TickContext
 from rollerctl.control.diagnostics import Diagnostics
@@ -113,9 +118,11 @@ class Controller:
             settings.centre_hold_band_m,
             settings.centre_hold_speed_m_s,
         )
-        #: The centring stage of the transition under way, if it has one.
+        #: The centring stage of the transition under way, if it is in one.
         self.centring: Centring | None = None
-        self._centred = False  # the running transition started with a centring stage
+        #: The transition's stages ("centre", "turn", "settle") and the one running.
+        self._stages: tuple[str, ...] = ()
+        self._stage = 0
         self._turn_centre_G: np.ndarray | None = None
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
@@ -136,6 +143,11 @@ class Controller:
     def goal(self) -> str:
         """The goal configuration."""
         return self.centring.goal if self.centring is not None else self.layout.goal
+
+    @property
+    def settled(self) -> bool:
+        """The goal configuration is active and its transition done (no stage left)."""
+        return self.active == self.goal and self.centring is None
 
     @property
     def object_pose_G(self) -> pin.SE3:
@@ -163,6 +175,7 @@ class Controller:
         if configuration_name is not None:
             self.layout = self.layout_for(configuration_name, configuration_name)
             self.centring = None
+            self._stages = ()
         self.last_problem = None
         self.last_command = None
         self._expected_press[:] = 0.0
@@ -256,17 +269,7 @@ class Controller:
         if x is None or not np.isfinite(x).all():
             return self._safe(theta, solution.status, target, solution.iterations)
         x = clamp(x, problem.lb, problem.ub)
-        progress = 1.0
-        if self.centring is not None:
-            progress = 0.5 * self.centring.fraction
-        elif self.layout.in_transition:
-            progress, reached = self.progress.update(
-                problem.pivot_error_rad, problem.approach_gap_m
-            )
-            if self._centred:
-                progress = 0.5 + 0.5 * progress
-            if reached:
-                self.layout = self.layout_for(self.goal, self.goal)
+        progress = self._progress(problem)
         q_dot, nu = x[:N_Q], x[N_Q:]
         command = self._command(theta, q_dot, nu, problem, elapsed_s)
         self.last_command = command
@@ -282,7 +285,7 @@ class Controller:
             configuration=self.active,
             goal=self.goal,
             progress=progress,
-            active=self.active == self.goal,
+            active=self.settled,
             object_pose_G=self.odometry.pose_G,
             x=x,
             problem=problem,
@@ -316,31 +319,81 @@ class Controller:
         return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed)
 
     def _begin_transition(self, goal: str) -> None:
-        """Toward ``goal`` from the active configuration: centring first where it must."""
+        """Toward ``goal`` from the active configuration, in its stages.
+
+        "centre" (:func:`needs_centring`): the centre onto fingers 1 and 2's pivot axes, in
+        the source configuration; "turn": the pivots and the joining fingers; "settle"
+        (:func:`needs_settling`): the centre to the goal's nominal one, in the goal.
+        """
         self.progress.restart()
+        source = self.active
+        stages = ["turn"]
+        if goal != source and needs_centring(source, goal):
+            stages.insert(0, "centre")
+        if goal != source and needs_settling(source, goal):
+            stages.append("settle")
+        self._stages, self._stage = tuple(stages), 0
+        self._enter_stage(goal)
+
+    def _enter_stage(self, goal: str) -> None:
+        """Start stage ``self._stage`` of the transition toward ``goal``."""
+        stage = self._stages[self._stage]
         self.centring = None
-        self._centred = goal != self.active and needs_centring(self.active, goal)
-        if not self._centred:
+        if stage == "turn":
             self.layout = self.layout_for(self.active, goal)
             return
         s = self.settings
-        self.layout = self.layout_for(self.active, self.active)
+        if stage == "centre":
+            centre, axes = self.turn_centre_G(), held_axes(self.active)
+            self.layout = self.layout_for(self.active, self.active)
+        else:  # settle
+            centre, axes = self.nominal_centre_G(goal), held_axes(goal)
+            self.layout = self.layout_for(goal, goal)
         self.centring = Centring(
             goal,
-            self.turn_centre_G(),
-            held_axes(self.active),
+            centre,
+            axes,
             s.centring_gain_1_s,
             s.centring_speed_m_s,
             s.centring_tolerance_m,
             s.centring_timeout_s,
         )
 
+    def _next_stage(self, goal: str) -> None:
+        """The current stage is done: the next one, or the goal settled."""
+        self._stage += 1
+        self.centre_hold.reset()
+        if self._stage < len(self._stages):
+            self._enter_stage(goal)
+        else:
+            self.centring = None
+            self.layout = self.layout_for(goal, goal)
+
+    def _progress(self, problem: QPProblem) -> float:
+        """The transition's progress (0..1; 1 when settled), advancing its stages."""
+        if self.centring is None and not self.layout.in_transition:
+            return 1.0
+        if self.centring is not None:
+            fraction = self.centring.fraction
+        else:
+            fraction, reached = self.progress.update(
+                problem.pivot_error_rad, problem.approach_gap_m
+            )
+            if reached:
+                done = self._stage + 1
+                self._next_stage(self.layout.goal)
+                return 1.0 if self.centring is None else done / len(self._stages)
+        return min((self._stage + fraction) / len(self._stages), 0.999)
+
+    def nominal_centre_G(self, name: str) -> np.ndarray:
+        """The centre [m] (G) of configuration ``name``'s nominal grasp of this object."""
+        radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
+        return nominal_grasp(name, radius, self.model).object_position_G.copy()
+
     def turn_centre_G(self) -> np.ndarray:
         """Where the centre is on fingers 1 and 2's pivot axes [m] (G), for this object."""
         if self._turn_centre_G is None:
-            radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
-            grasp = nominal_grasp(CENTRE_CONFIGURATION, radius, self.model)
-            self._turn_centre_G = grasp.object_position_G.copy()
+            self._turn_centre_G = self.nominal_centre_G(CENTRE_CONFIGURATION)
         return self._turn_centre_G
 
     def _centre(self, target: Target, twist_d: np.ndarray, elapsed_s: float) -> Target:
@@ -348,11 +401,9 @@ class Controller:
         if self.centring is None:
             return self._hold_centre(target, twist_d)
         velocity, ready = self.centring.update(self.odometry.pose_G.translation, elapsed_s)
-        if ready:  # the pivots turn from here (the user's twist, zero while they wait)
-            self.layout = self.layout_for(self.active, self.centring.goal)
-            self.centring = None
-            self.centre_hold.reset()
-            return target
+        if ready:  # the next stage from here (the user's twist, zero while they wait)
+            self._next_stage(self.centring.goal)
+            return target if self.centring is None else self._centre(target, twist_d, 0.0)
         twist = np.concatenate((velocity, np.zeros(3)))
         return Target(twist, target.configuration, None)
 
@@ -449,8 +500,8 @@ class Controller:
             solve_time_us=0.0,
             configuration=self.active,
             goal=self.goal,
-            progress=1.0 if self.active == self.goal else 0.0,
-            active=self.active == self.goal,
+            progress=1.0 if self.settled else 0.0,
+            active=self.settled,
             object_pose_G=self.odometry.pose_G,
             grasp=grasp,
         )
