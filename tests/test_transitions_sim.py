@@ -45,7 +45,7 @@ def test_a_switch_into_vvh_ends_off_the_x_axis_at_its_nominal_centre():
 
 
 def test_progress_runs_through_the_stages_and_the_goal_is_active_only_at_the_end():
-    """HH× → VVH: centre, turn, settle; progress climbs through each third, active at 1."""
+    """HH× → VVH: centre, turn, seat, settle; progress climbs through each quarter."""
     import numpy as np
     from rollerctl.sim.lockstep import Lockstep
 
@@ -60,7 +60,8 @@ def test_progress_runs_through_the_stages_and_the_goal_is_active_only_at_the_end
             break
     assert active[-1] and not any(active[:-1])
     assert progress[-1] == 1.0
-    for lo, hi in ((0.0, 1 / 3), (1 / 3, 2 / 3), (2 / 3, 1.0)):
-        assert any(lo < p < hi for p in progress), (lo, hi)
+    assert loop.controller.transition_stages == ("centre", "turn", "seat", "settle")
+    for k in range(4):
+        assert any(k / 4 < p < (k + 1) / 4 for p in progress), k
     assert min(np.diff(progress)) > -0.05  # no stage starts progress over
     assert loop.controller.goal == "VVH" and loop.controller.settled

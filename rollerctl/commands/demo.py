@@ -72,12 +72,21 @@ class Segment:
     twist_G: tuple[float, float, float, float, float, float]  # [m/s]*3, [rad/s]*3
     duration_s: float
     measured: bool = True
+    #: Stop when the controller's estimate has moved this far along the axis [m] (within
+    #: twice the duration), instead of after the duration.
+    distance_m: float | None = None
 
 
 def _seg(mode: str, label: str, axis: str, value: float, duration_s: float) -> Segment:
     twist = [0.0] * 6
     twist[AXIS_NAMES.index(axis)] = value
     return Segment(mode, label, tuple(twist), duration_s)  # type: ignore[arg-type]
+
+
+def _leg(label: str, axis: str, value: float, distance_m: float) -> Segment:
+    """A VVH leg of the Fig. 5 circuit: ``distance_m`` along ``axis`` on the estimate."""
+    seg = _seg("VVH", label, axis, value, distance_m / abs(value))
+    return Segment(seg.mode, label, seg.twist_G, seg.duration_s, distance_m=distance_m)
 
 
 V_M_S = 0.01  # [m/s] translation speed of the script
@@ -98,10 +107,12 @@ SCRIPT: tuple[Segment, ...] = (
     _seg("PPx", "PPx R_X", "RX", -W_RAD_S, 1.5),
     # VVH: the switch leaves the ball off the X axis toward finger 3 (VVH's nominal 6 mm),
     # then the Fig. 5 circuit.
-    _seg("VVH", "Fig.5 +dy", "TY", V_M_S, DY_M / V_M_S),
-    _seg("VVH", "Fig.5 +dz", "TZ", V_M_S, DZ_M / V_M_S),
-    _seg("VVH", "Fig.5 -dy", "TY", -V_M_S, DY_M / V_M_S),
-    _seg("VVH", "Fig.5 -dz", "TZ", -V_M_S, DZ_M / V_M_S),
+    # The legs end on the controller's estimate (a leg run by time came out short or long
+    # when the machine stalled the processes, and the circuit's radii with it).
+    _leg("Fig.5 +dy", "TY", V_M_S, DY_M),
+    _leg("Fig.5 +dz", "TZ", V_M_S, DZ_M),
+    _leg("Fig.5 -dy", "TY", -V_M_S, DY_M),
+    _leg("Fig.5 -dz", "TZ", -V_M_S, DZ_M),
     _seg("HHH", "HHH T_Z +", "TZ", V_M_S, 1.0),
     _seg("HHH", "HHH T_Z -", "TZ", -V_M_S, 1.0),
 )
@@ -295,6 +306,7 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
             truth, _s1 = subscribe_latest(session, keys.sim_object, ObjectState)
             joints, _s2 = subscribe_latest(session, keys.state_joints, JointState)
             status, _s3 = subscribe_latest(session, keys.status("controller"), Status)
+            estimate, _s4 = subscribe_latest(session, keys.state_object, ObjectState)
             twist_pub = MessagePublisher(session, keys.cmd_twist)
             mode_pub = MessagePublisher(session, keys.cmd_mode)
             twist_pub.wait_matching(5.0)
@@ -315,7 +327,7 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
                     mode = seg.mode
                     _hold(twist_pub, args.transition_s)
                 _progress(f"[{n}/{len(SCRIPT)}] {seg.label} for {seg.duration_s:.2f} s")
-                samples, worst = _drive(twist_pub, truth, status, seg)
+                samples, worst = _drive(twist_pub, truth, status, seg, estimate)
                 results.append(measure(seg, samples, start_G))
                 results[-1].controller = worst
                 _hold(twist_pub, 0.3)
@@ -335,14 +347,22 @@ _SEVERITY = {"ok": 0, "degraded": 1, "fault": 2}
 
 
 def _drive(
-    pub: MessagePublisher, truth, status, seg: Segment
+    pub: MessagePublisher, truth, status, seg: Segment, estimate
 ) -> tuple[list[tuple[float, ObjectState]], str]:
     """Command the segment's twist; the ground-truth samples and the worst status seen."""
     samples: list[tuple[float, ObjectState]] = []
     worst: Status | None = None
     lin, ang = list(seg.twist_G[:3]), list(seg.twist_G[3:])
-    end = time.monotonic() + seg.duration_s
+    k = int(np.argmax(np.abs(seg.twist_G)))
+    start = estimate.get()
+    if seg.distance_m is not None and start is not None:
+        end = time.monotonic() + 2.0 * seg.duration_s
+    else:
+        start, end = None, time.monotonic() + seg.duration_s
     while (now := time.monotonic()) < end:
+        if start is not None and (est := estimate.get()) is not None:
+            if abs(est.position[k] - start.position[k]) >= seg.distance_m:
+                break
         pub.put(Twist(linear=lin, angular=ang))
         obj = truth.get()
         if obj is not None:

@@ -34,7 +34,7 @@ from rollerctl.control.grip import GripTable
 from rollerctl.control.interface import Command, JointState, Target
 from rollerctl.control.layout import Layout, make_layout
 from rollerctl.control.problem import QPProblem, assemble
-from rollerctl.control.roles import CONTROL_ROLES, DRIVING
+from rollerctl.control.roles import CONTROL_ROLES, DRIVING, Role
 from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.control.solvers import QPSolver, make_solver
 from rollerctl.control.transition import TransitionProgress
@@ -123,6 +123,9 @@ class Controller:
         #: The transition's stages ("centre", "turn", "settle") and the one running.
         self._stages: tuple[str, ...] = ()
         self._stage = 0
+        self._joining: tuple[int, ...] = ()  # the fingers the running transition adds
+        self._seated_s = 0.0  # how long the joining fingers have been at rest [s]
+        self._seat_s = 0.0  # time in the seat stage [s]
         self._turn_centre_G: np.ndarray | None = None
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
@@ -147,7 +150,12 @@ class Controller:
     @property
     def settled(self) -> bool:
         """The goal configuration is active and its transition done (no stage left)."""
-        return self.active == self.goal and self.centring is None
+        return self.active == self.goal and self._stage >= len(self._stages)
+
+    @property
+    def transition_stages(self) -> tuple[str, ...]:
+        """The stages of the last transition ("centre", "turn", "seat", "settle")."""
+        return self._stages
 
     @property
     def object_pose_G(self) -> pin.SE3:
@@ -269,7 +277,7 @@ class Controller:
         if x is None or not np.isfinite(x).all():
             return self._safe(theta, solution.status, target, solution.iterations)
         x = clamp(x, problem.lb, problem.ub)
-        progress = self._progress(problem)
+        progress = self._progress(problem, theta_dot, elapsed_s)
         q_dot, nu = x[:N_Q], x[N_Q:]
         command = self._command(theta, q_dot, nu, problem, elapsed_s)
         self.last_command = command
@@ -322,14 +330,20 @@ class Controller:
         """Toward ``goal`` from the active configuration, in its stages.
 
         "centre" (:func:`needs_centring`): the centre onto fingers 1 and 2's pivot axes, in
-        the source configuration; "turn": the pivots and the joining fingers; "settle"
+        the source configuration; "turn": the pivots and the joining fingers; "seat": the
+        joining fingers, pressing, come to rest on the object (the model's gap closes before
+        the real one where the estimate is a fraction of a millimetre off); "settle"
         (:func:`needs_settling`): the centre to the goal's nominal one, in the goal.
         """
         self.progress.restart()
         source = self.active
+        roles = self.layout_for(source, goal).roles
+        self._joining = tuple(i for i, r in roles.items() if r is Role.APPROACH)
         stages = ["turn"]
         if goal != source and needs_centring(source, goal):
             stages.insert(0, "centre")
+        if self._joining:
+            stages.append("seat")
         if goal != source and needs_settling(source, goal):
             stages.append("settle")
         self._stages, self._stage = tuple(stages), 0
@@ -341,6 +355,10 @@ class Controller:
         self.centring = None
         if stage == "turn":
             self.layout = self.layout_for(self.active, goal)
+            return
+        if stage == "seat":
+            self.layout = self.layout_for(goal, goal)
+            self._seated_s = self._seat_s = 0.0
             return
         s = self.settings
         if stage == "centre":
@@ -369,21 +387,36 @@ class Controller:
             self.centring = None
             self.layout = self.layout_for(goal, goal)
 
-    def _progress(self, problem: QPProblem) -> float:
+    def _progress(self, problem: QPProblem, theta_dot: np.ndarray, elapsed_s: float) -> float:
         """The transition's progress (0..1; 1 when settled), advancing its stages."""
-        if self.centring is None and not self.layout.in_transition:
+        if self.settled:
             return 1.0
-        if self.centring is not None:
+        stage = self._stages[self._stage] if self._stage < len(self._stages) else ""
+        if stage == "seat":
+            fraction = self._seat(theta_dot, elapsed_s)
+            if fraction >= 1.0:
+                self._next_stage(self.layout.goal)
+                return 1.0 if self.settled else self._stage / len(self._stages)
+        elif self.centring is not None:
             fraction = self.centring.fraction
         else:
             fraction, reached = self.progress.update(
                 problem.pivot_error_rad, problem.approach_gap_m
             )
             if reached:
-                done = self._stage + 1
                 self._next_stage(self.layout.goal)
-                return 1.0 if self.centring is None else done / len(self._stages)
+                return 1.0 if self.settled else self._stage / len(self._stages)
         return min((self._stage + fraction) / len(self._stages), 0.999)
+
+    def _seat(self, theta_dot: np.ndarray, elapsed_s: float) -> float:
+        """The seat stage's fraction: the joining proximals at rest for ``seat_time_s``."""
+        s = self.settings
+        self._seat_s += elapsed_s
+        speed = np.abs(theta_dot[PROXIMAL_IDX[[i - 1 for i in self._joining]]])
+        self._seated_s = self._seated_s + elapsed_s if speed.max() < s.seat_speed_rad_s else 0.0
+        if self._seat_s >= s.seat_timeout_s:
+            return 1.0
+        return min(self._seated_s / s.seat_time_s, 1.0)
 
     def nominal_centre_G(self, name: str) -> np.ndarray:
         """The centre [m] (G) of configuration ``name``'s nominal grasp of this object."""

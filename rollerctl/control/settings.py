@@ -79,6 +79,12 @@ class ControllerSettings:
     centring_speed_m_s: float = 0.02
     centring_tolerance_m: float = 5e-4
     centring_timeout_s: float = 2.0
+    #: A transition's joining fingers are seated when their proximals have moved slower
+    #: than the speed [rad/s] for the time [s], pressing (the switch is done then, or
+    #: after the timeout [s]).
+    seat_speed_rad_s: float = 0.05
+    seat_time_s: float = 0.04
+    seat_timeout_s: float = 0.5
     #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
     #: below this fraction of its commanded press for loss_time_s has lost the object; a
     #: contact whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.
