@@ -28,9 +28,11 @@ def test_the_switch_finishes_keeps_the_ball_and_the_goal_moves_it(cell):
     assert r.position_error_mm < 1.5, r
 
 
-@pytest.mark.parametrize(("cell", "planned_mm"), [("HHx>VVx", 18.6), ("HHx>PPx", 18.6)])
-def test_a_turn_from_h_first_brings_the_centre_onto_the_pivot_axes(cell, planned_mm):
-    """The centre goes where VV× holds it (18.6 mm down from HH×), within 3 mm of that."""
+@pytest.mark.parametrize(
+    ("cell", "planned_mm"), [("HHx>VVx", 18.6), ("HHx>PPx", 18.6), ("VVH>HHx", 6.0)]
+)
+def test_a_turn_first_brings_the_centre_onto_the_pivot_axes(cell, planned_mm):
+    """The centre goes where VV× holds it (18.6 mm below HH×, 6 mm from VVH's), within 3 mm."""
     r = run_cell(NOMINAL, parse_transition(cell))
     assert r.planned_move_mm == pytest.approx(planned_mm, abs=0.5), r
     assert r.centre_move_mm < BOUNDS.centre_move_mm, r

@@ -6,9 +6,10 @@ object stays where it is; off the axis the contact sweeps an arc and the object 
 with it. HH× holds the ball 18.6 mm above that point (its contacts 27° above the rollers'
 line, R 30 mm), and turning fingers 1 and 2 from there toward V rolled it 24 mm along Y
 and out of the hand (HH× → VV×, HHH → VV×), or left the transition unfinished (HH× → VVV).
-So a transition in which fingers 1 and 2 turn from H, while finger 3 is off the object at
-either end, first moves the centre, in the source configuration, to where VV× holds it
-(the point on both pivot axes at the ball's radius), then turns the pivots.
+So a transition in which fingers 1 and 2 turn, while finger 3 is off the object at either
+end, first moves the centre, in the source configuration, to where VV× holds it (the point
+on both pivot axes at the ball's radius), then turns the pivots. (From VVH, 6 mm off the X
+axis, VVH → HH× moved the centre 8 mm.)
 
 With finger 3 on the object at both ends (HHH → VVV, HHH → VVH) the centre stays: lowering
 the ball in HHH takes it off finger 3's roller.
@@ -41,10 +42,15 @@ CENTRE_CONFIGURATION = "VVx"
 
 
 def needs_centring(source: str, goal: str) -> bool:
-    """Whether the transition ``source`` → ``goal`` centres the object first."""
+    """Whether the transition ``source`` → ``goal`` centres the object first.
+
+    Fingers 1 and 2 turn (their rollers change between V, H and P) and finger 3 is off the
+    object at one end. From VV×, VVV or PP× the centre is already there and the stage ends
+    at once; from HH×, HHH and VVH (6 mm off the X axis) it moves.
+    """
     src, dst = configuration(source).roles, configuration(goal).roles
-    from_h = all(src[i] == "H" and dst[i] in ("V", "P") for i in (1, 2))
-    return from_h and (src[3] is None or dst[3] is None)
+    turning = all(src[i] != dst[i] for i in (1, 2))
+    return turning and (src[3] is None or dst[3] is None)
 
 
 #: Goals whose nominal centre a transition ends at (the "settle" stage), and why.

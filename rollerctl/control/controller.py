@@ -126,6 +126,7 @@ class Controller:
         self._joining: tuple[int, ...] = ()  # the fingers the running transition adds
         self._seated_s = 0.0  # how long the joining fingers have been at rest [s]
         self._seat_s = 0.0  # time in the seat stage [s]
+        self._blocked_s = 0.0  # how long the joining fingers have stood against the object
         self._turn_centre_G: np.ndarray | None = None
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
@@ -277,7 +278,7 @@ class Controller:
         if x is None or not np.isfinite(x).all():
             return self._safe(theta, solution.status, target, solution.iterations)
         x = clamp(x, problem.lb, problem.ub)
-        progress = self._progress(problem, theta_dot, elapsed_s)
+        progress = self._progress(problem, theta_dot, x[:N_Q], elapsed_s)
         q_dot, nu = x[:N_Q], x[N_Q:]
         command = self._command(theta, q_dot, nu, problem, elapsed_s)
         self.last_command = command
@@ -340,7 +341,7 @@ class Controller:
         roles = self.layout_for(source, goal).roles
         self._joining = tuple(i for i, r in roles.items() if r is Role.APPROACH)
         stages = ["turn"]
-        if goal != source and needs_centring(source, goal):
+        if goal != source and needs_centring(source, goal) and not self._centred(source):
             stages.insert(0, "centre")
         if self._joining:
             stages.append("seat")
@@ -353,6 +354,7 @@ class Controller:
         """Start stage ``self._stage`` of the transition toward ``goal``."""
         stage = self._stages[self._stage]
         self.centring = None
+        self._blocked_s = 0.0
         if stage == "turn":
             self.layout = self.layout_for(self.active, goal)
             return
@@ -387,7 +389,9 @@ class Controller:
             self.centring = None
             self.layout = self.layout_for(goal, goal)
 
-    def _progress(self, problem: QPProblem, theta_dot: np.ndarray, elapsed_s: float) -> float:
+    def _progress(
+        self, problem: QPProblem, theta_dot: np.ndarray, q_dot: np.ndarray, elapsed_s: float
+    ) -> float:
         """The transition's progress (0..1; 1 when settled), advancing its stages."""
         if self.settled:
             return 1.0
@@ -403,10 +407,31 @@ class Controller:
             fraction, reached = self.progress.update(
                 problem.pivot_error_rad, problem.approach_gap_m
             )
+            near = (
+                problem.pivot_error_rad <= self.settings.pivot_tolerance_rad
+                and problem.approach_gap_m <= self.settings.seat_gap_m
+            )
+            if near and self._blocked(theta_dot, q_dot, elapsed_s):
+                reached = True  # the joining fingers stand on the object short of the model
             if reached:
                 self._next_stage(self.layout.goal)
                 return 1.0 if self.settled else self._stage / len(self._stages)
         return min((self._stage + fraction) / len(self._stages), 0.999)
+
+    def _blocked(self, theta_dot: np.ndarray, q_dot: np.ndarray, elapsed_s: float) -> bool:
+        """Whether the joining fingers have stood still while commanded to close.
+
+        A proximal asked to close at more than five times its measured rate for
+        ``seat_time_s`` is against the object: the estimate puts the object a fraction of
+        a millimetre further, and the model's gap never closes.
+        """
+        if not self._joining:
+            return False
+        j = PROXIMAL_IDX[[i - 1 for i in self._joining]]
+        asked = np.abs(q_dot[j])
+        stopped = (asked > 1e-3) & (np.abs(theta_dot[j]) < 0.2 * asked)
+        self._blocked_s = self._blocked_s + elapsed_s if stopped.all() else 0.0
+        return self._blocked_s >= self.settings.seat_time_s
 
     def _seat(self, theta_dot: np.ndarray, elapsed_s: float) -> float:
         """The seat stage's fraction: the joining proximals at rest for ``seat_time_s``."""
@@ -422,6 +447,12 @@ class Controller:
         """The centre [m] (G) of configuration ``name``'s nominal grasp of this object."""
         radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
         return nominal_grasp(name, radius, self.model).object_position_G.copy()
+
+    def _centred(self, source: str) -> bool:
+        """Whether the centre is already on the turn centre (along ``source``'s axes)."""
+        error = self.turn_centre_G() - self.odometry.pose_G.translation
+        distance = np.linalg.norm(np.where(held_axes(source), error, 0.0))
+        return bool(distance <= self.settings.centring_tolerance_m)
 
     def turn_centre_G(self) -> np.ndarray:
         """Where the centre is on fingers 1 and 2's pivot axes [m] (G), for this object."""

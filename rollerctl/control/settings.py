@@ -83,6 +83,9 @@ class ControllerSettings:
     #: than the speed [rad/s] for the time [s], pressing (the switch is done then, or
     #: after the timeout [s]).
     seat_speed_rad_s: float = 0.05
+    #: A joining finger within this model gap [m] that stands still while commanded to
+    #: close is on the object (the estimate a fraction of a millimetre off).
+    seat_gap_m: float = 1e-3
     seat_time_s: float = 0.04
     seat_timeout_s: float = 0.5
     #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
