@@ -18,6 +18,8 @@ policy (:mod:`rollerctl.control.yielding`) decide, and the reference restarts.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 from rollerctl.configurations import PAPER_TABLE_II, TWIST_AXES
@@ -26,10 +28,16 @@ from rollerctl.linalg import clamp
 __all__ = ["CentreHold", "held_axes"]
 
 
+@cache
 def held_axes(configuration: str) -> np.ndarray:
-    """Mask (3) of the linear axes X, Y, Z that ``configuration`` translates purely."""
+    """Mask (3, read-only) of the linear axes X, Y, Z that ``configuration`` translates purely.
+
+    Read every tick: built once per configuration.
+    """
     axes = PAPER_TABLE_II[configuration]
-    return np.array([axes.get(TWIST_AXES[k]) == "pure" for k in range(3)])
+    mask = np.array([axes.get(TWIST_AXES[k]) == "pure" for k in range(3)])
+    mask.flags.writeable = False
+    return mask
 
 
 class CentreHold:

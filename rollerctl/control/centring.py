@@ -33,12 +33,18 @@ __all__ = [
     "CENTRE_CONFIGURATION",
     "SETTLED_CENTRES",
     "Centring",
+    "centre_error_G",
     "needs_centring",
     "needs_settling",
 ]
 
 #: The configuration whose nominal grasp puts the centre on fingers 1 and 2's pivot axes.
 CENTRE_CONFIGURATION = "VVx"
+
+
+def centre_error_G(centre_G: np.ndarray, estimate_G: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """``centre_G − estimate_G`` [m] (3, G) on the masked ``axes``, 0 on the others."""
+    return np.where(axes, centre_G - estimate_G, 0.0)
 
 
 def needs_centring(source: str, goal: str) -> bool:
@@ -92,7 +98,7 @@ class Centring:
     def update(self, estimate_G: np.ndarray, elapsed_s: float) -> tuple[np.ndarray, bool]:
         """(the linear velocity to command [m/s] (3, G), whether the turn may start)."""
         self.elapsed_s += elapsed_s
-        error = np.where(self.axes, self.centre_G - estimate_G, 0.0)
+        error = centre_error_G(self.centre_G, estimate_G, self.axes)
         self.distance_m = distance = float(np.linalg.norm(error))
         if self.start_m is None:
             self.start_m = distance

@@ -23,6 +23,7 @@ from rollerctl.control.centre_hold import CentreHold, held_axes
 from rollerctl.control.centring import (
     CENTRE_CONFIGURATION,
     Centring,
+    centre_error_G,
     needs_centring,
     needs_settling,
 )
@@ -38,7 +39,7 @@ from rollerctl.control.roles import CONTROL_ROLES, DRIVING, Role
 from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.control.solvers import QPSolver, make_solver
 from rollerctl.control.transition import TransitionProgress
-from rollerctl.control.yielding import Yielding, opposed_fingers
+from rollerctl.control.yielding import Yielding
 from rollerctl.estimation import fit_centre
 from rollerctl.exceptions import ContactError
 from rollerctl.grasp_force import grip_table
@@ -324,7 +325,8 @@ class Controller:
         # turn and the fingers' targets lead or lag them: the press says nothing then.
         judged = self.yielding.fraction.max() < 0.05 and not self.layout.in_transition
         expected = self._expected_press if judged else np.zeros(3)
-        opposed = opposed_fingers(ctx.contacts, self.settings.opposed_cos)
+        # The opposite pairs of last tick's contacts, as the yielding policy found them.
+        opposed = self.yielding.opposed
         return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed)
 
     def _begin_transition(self, goal: str) -> None:
@@ -450,9 +452,10 @@ class Controller:
 
     def _centred(self, source: str) -> bool:
         """Whether the centre is already on the turn centre (along ``source``'s axes)."""
-        error = self.turn_centre_G() - self.odometry.pose_G.translation
-        distance = np.linalg.norm(np.where(held_axes(source), error, 0.0))
-        return bool(distance <= self.settings.centring_tolerance_m)
+        error = centre_error_G(
+            self.turn_centre_G(), self.odometry.pose_G.translation, held_axes(source)
+        )
+        return bool(np.linalg.norm(error) <= self.settings.centring_tolerance_m)
 
     def turn_centre_G(self) -> np.ndarray:
         """Where the centre is on fingers 1 and 2's pivot axes [m] (G), for this object."""

@@ -62,10 +62,13 @@ class Yielding:
     def __init__(self, settings: ControllerSettings) -> None:
         self.settings = settings
         self.fraction = np.zeros(len(FINGERS))
+        #: (3, 3) which fingers' contacts oppose each other, at the last update.
+        self.opposed = np.zeros((len(FINGERS), len(FINGERS)), dtype=bool)
 
     def reset(self) -> None:
         """Every finger presses."""
         self.fraction = np.zeros(len(FINGERS))
+        self.opposed[:] = False
 
     def update(
         self,
@@ -80,10 +83,10 @@ class Yielding:
         idx = [contacts.fingers[k] - 1 for k in rows]
         out = np.zeros(len(FINGERS))
         out[idx] = self.fraction[idx]  # a finger that does not press does not yield
+        self.opposed = opposed_fingers(contacts, s.opposed_cos)
         if rows:
             speeds = approach_speeds_m_s(contacts, twist_G, centre_G)[rows]
-            squeeze = horizontal_directions(contacts.normal_G[rows])
-            opposed = squeeze @ squeeze.T < s.opposed_cos  # the diagonal is never opposed
+            opposed = self.opposed[np.ix_(idx, idx)]  # the diagonal is never opposed
             # toward finger a and away from an opposite b: min(speed_a, −speed_b), the best b
             pair = np.minimum(speeds[:, None], -speeds[None, :])
             best = np.where(opposed, pair, -np.inf).max(axis=1) - s.yield_deadband_m_s
