@@ -29,8 +29,6 @@ import numpy as np
 
 from rollerctl.analysis import AXES, PAPER_TABLE_II
 from rollerctl.configurations import configuration
-from rollerctl.control.centre_hold import held_axes
-from rollerctl.control.centring import needs_centring, needs_settling
 from rollerctl.exceptions import RollerctlError
 from rollerctl.messages import MODES
 
@@ -308,13 +306,7 @@ def _run_transition(loop, transition: Transition, result: CellResult) -> None:
     start = np.array(loop.scene.object_state().position_m)
     controller = loop.controller
     estimate = controller.object_pose_G.translation.copy()
-    planned = estimate.copy()  # where the stages of the switch take the centre
-    if needs_centring(transition.source, transition.goal):
-        axes = held_axes(transition.source)
-        planned = np.where(axes, controller.turn_centre_G(), planned)
-    if needs_settling(transition.source, transition.goal):
-        axes = held_axes(transition.goal)
-        planned = np.where(axes, controller.nominal_centre_G(transition.goal), planned)
+    planned = controller.planned_centre_G(transition.goal)  # by the switch's stages
     result.planned_move_mm = 1e3 * float(np.linalg.norm(planned - estimate))
     planned += start - estimate  # in the ground truth's terms
     t0 = loop.scene.time_s

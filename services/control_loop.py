@@ -80,6 +80,7 @@ class LoopStats:
     grasp: GraspHealth | None = None  # the last tick's per-finger contact state
     remainder: tuple[float, ...] = (0.0,) * 6  # ν_d − ν of the last solved tick
     limited: str = ""  # the commanded axes delivered below LIMITED_FRACTION, and why
+    warning: str = ""  # what did not go as planned in the last transition
     tick_us: list[float] = field(default_factory=list)  # recent tick times (bounded)
 
     def record_tick_us(self, us: float, keep: int = 4096) -> None:
@@ -274,6 +275,10 @@ class ControlLoop:
         s.remainder = tuple(diag.remainder.tolist())
         s.limited = limited_axes(twist_G, diag) if diag.status == "solved" else ""
         s.grasp = diag.grasp
+        if diag.warning != s.warning:
+            if diag.warning:
+                log.warning("transition: %s", diag.warning)
+            s.warning = diag.warning
         if diag.status != "solved":
             out = self._hold(
                 diag.status if diag.status.startswith("fault") else f"qp {diag.status}"

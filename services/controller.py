@@ -149,6 +149,8 @@ class ControllerService:
         detail = f"{s.detail}; mode {s.configuration}; goal {self.loop.goal}; qp {s.qp_status}"
         if s.detail == "running" and s.limited:
             detail += f"; limited: {s.limited}"
+        if s.warning:
+            detail += f"; warning: {s.warning}"
         counters |= {
             f"remainder_{a}": round(float(r), 6) for a, r in zip(AXES, s.remainder, strict=True)
         }
@@ -156,7 +158,7 @@ class ControllerService:
             "fault"
             if s.detail.startswith("fault")
             else "ok"
-            if s.detail == "running" and not s.limited
+            if s.detail == "running" and not (s.limited or s.warning)
             else "degraded"
         )
         return Status(component=COMPONENT, state=state, detail=detail, counters=counters)

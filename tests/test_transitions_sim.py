@@ -67,3 +67,59 @@ def test_progress_runs_through_the_stages_and_the_goal_is_active_only_at_the_end
         assert any(k / 4 < p < (k + 1) / 4 for p in progress), k
     assert min(np.diff(progress)) > -0.05  # no stage starts progress over
     assert loop.controller.goal == "VVH" and loop.controller.settled
+
+
+def test_a_centring_that_times_out_says_so_and_the_status_is_degraded(caplog):
+    """HH× → VV× with 0.2 s to centre 18.6 mm: the turn starts, and the warning says why."""
+    import logging
+    from dataclasses import replace
+
+    import numpy as np
+    from rollerctl.sim.lockstep import Lockstep
+
+    loop = Lockstep("HHx")
+    transition = loop.controller.transition
+    transition.settings = replace(transition.settings, centring_timeout_s=0.2)
+    loop.mode = "VVx"
+    with caplog.at_level(logging.WARNING, logger="rollerctl.controller"):
+        stages = []
+        for _ in range(150):  # 0.3 s
+            diag = loop.tick(np.zeros(6))
+            stages.append(transition.stage)
+    assert "centre" in stages and stages[-1] == "turn"
+    assert stages.index("turn") * loop.dt_s == pytest.approx(0.2, abs=0.01)
+    assert "HHx→VVx: centre stopped" in diag.warning and "mm short after 0.2 s" in diag.warning
+    short_mm = float(diag.warning.split("stopped ")[1].split(" mm")[0])
+    assert 10.0 < short_mm < 18.0  # 18.6 mm asked, at most 20 mm/s for 0.2 s
+    assert loop.loop.stats.warning == diag.warning
+    assert sum("centre stopped" in r.getMessage() for r in caplog.records) == 1  # logged once
+
+
+def test_a_warning_makes_the_controller_status_degraded_with_the_reason():
+    """``status/controller``: a transition's warning turns ``ok`` into ``degraded``, in detail."""
+    from rollerctl.services.controller import ControllerService, build_parser
+
+    service = ControllerService(build_parser().parse_args([]))
+    service.stats.detail = "running"
+    assert service.status().state == "ok"
+    service.stats.warning = "HHx→VVx: centre stopped 14.2 mm short after 2.0 s"
+    status = service.status()
+    assert status.state == "degraded"
+    assert status.detail.endswith("; warning: HHx→VVx: centre stopped 14.2 mm short after 2.0 s")
+
+
+def test_a_transition_that_goes_as_planned_leaves_no_warning():
+    """HH× → VV× with the default timeout: the centre arrives, no warning at any tick."""
+    import numpy as np
+    from rollerctl.sim.lockstep import Lockstep
+
+    loop = Lockstep("HHx")
+    loop.mode = "VVx"
+    warnings = set()
+    for _ in range(1500):  # 3 s
+        diag = loop.tick(np.zeros(6))
+        warnings.add(diag.warning)
+        if diag.active:
+            break
+    assert diag.active and warnings == {""}
+    assert loop.controller.transition_stages[0] == "centre"

@@ -20,13 +20,7 @@ import pinocchio as pin
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import ObjectShape, Sphere
 from rollerctl.control.centre_hold import CentreHold, held_axes
-from rollerctl.control.centring import (
-    CENTRE_CONFIGURATION,
-    Centring,
-    centre_error_G,
-    needs_centring,
-    needs_settling,
-)
+from rollerctl.control.centring import Centring
 from rollerctl.control.command import JointReference, joint_command
 from rollerctl.control.context import N_NU, N_Q, TickContext
 from rollerctl.control.diagnostics import Diagnostics
@@ -38,7 +32,7 @@ from rollerctl.control.problem import QPProblem, assemble
 from rollerctl.control.roles import CONTROL_ROLES, DRIVING, Role
 from rollerctl.control.settings import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.control.solvers import QPSolver, make_solver
-from rollerctl.control.transition import TransitionProgress
+from rollerctl.control.transition import Transition
 from rollerctl.control.yielding import Yielding
 from rollerctl.estimation import fit_centre
 from rollerctl.exceptions import ContactError
@@ -109,9 +103,11 @@ class Controller:
                 grip_table(self.model, radius, object_mass_kg, friction, grip_margin)
             )
         self.solver = solver or make_solver(settings)
-        self.progress = TransitionProgress(
-            settings.pivot_tolerance_rad, settings.contact_tolerance_m
-        )
+        self._nominal_centres: dict[str, np.ndarray] = {}
+        #: The transition under way (its stages, the running one), or the settled configuration.
+        self.transition = Transition(settings, self.nominal_centre_G)
+        self.transition.settle_at(configuration_name)
+        self._entered = self.transition.entered  # the stage whose layout is in force
         self.reference = JointReference(settings.reference_band_rad)
         self.yielding = Yielding(settings)
         self.centre_hold = CentreHold(
@@ -119,16 +115,6 @@ class Controller:
             settings.centre_hold_band_m,
             settings.centre_hold_speed_m_s,
         )
-        #: The centring stage of the transition under way, if it is in one.
-        self.centring: Centring | None = None
-        #: The transition's stages ("centre", "turn", "settle") and the one running.
-        self._stages: tuple[str, ...] = ()
-        self._stage = 0
-        self._joining: tuple[int, ...] = ()  # the fingers the running transition adds
-        self._seated_s = 0.0  # how long the joining fingers have been at rest [s]
-        self._seat_s = 0.0  # time in the seat stage [s]
-        self._blocked_s = 0.0  # how long the joining fingers have stood against the object
-        self._turn_centre_G: np.ndarray | None = None
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
         self.last_command: Command | None = None
@@ -147,17 +133,22 @@ class Controller:
     @property
     def goal(self) -> str:
         """The goal configuration."""
-        return self.centring.goal if self.centring is not None else self.layout.goal
+        return self.transition.goal
 
     @property
     def settled(self) -> bool:
         """The goal configuration is active and its transition done (no stage left)."""
-        return self.active == self.goal and self._stage >= len(self._stages)
+        return self.transition.settled
 
     @property
     def transition_stages(self) -> tuple[str, ...]:
         """The stages of the last transition ("centre", "turn", "seat", "settle")."""
-        return self._stages
+        return self.transition.stages
+
+    @property
+    def centring(self) -> Centring | None:
+        """The centring stage of the transition under way, if it is in one."""
+        return self.transition.centring
 
     @property
     def object_pose_G(self) -> pin.SE3:
@@ -183,9 +174,8 @@ class Controller:
         self.odometry.reset(object_pose_G)
         self.orientation_known = True
         if configuration_name is not None:
-            self.layout = self.layout_for(configuration_name, configuration_name)
-            self.centring = None
-            self._stages = ()
+            self.transition.settle_at(configuration_name)
+            self._follow_transition()
         self.last_problem = None
         self.last_command = None
         self._expected_press[:] = 0.0
@@ -242,7 +232,12 @@ class Controller:
         clock = time.perf_counter
         t0 = clock()
         if target.configuration != self.goal:  # a new transition (or its cancellation)
-            self._begin_transition(target.configuration)
+            roles = self.layout_for(self.active, target.configuration).roles
+            joining = tuple(i for i, r in roles.items() if r is Role.APPROACH)
+            self.transition.start(
+                self.active, target.configuration, joining, self.odometry.pose_G.translation
+            )
+            self._follow_transition()
         health = None
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
             self.odometry.integrate(self.last_problem.odometry_rows(), theta_dot, elapsed_s)
@@ -279,7 +274,10 @@ class Controller:
         if x is None or not np.isfinite(x).all():
             return self._safe(theta, solution.status, target, solution.iterations)
         x = clamp(x, problem.lb, problem.ub)
-        progress = self._progress(problem, theta_dot, x[:N_Q], elapsed_s)
+        progress = self.transition.advance(
+            problem.pivot_error_rad, problem.approach_gap_m, theta_dot, x[:N_Q], elapsed_s
+        )
+        self._follow_transition()
         q_dot, nu = x[:N_Q], x[N_Q:]
         command = self._command(theta, q_dot, nu, problem, elapsed_s)
         self.last_command = command
@@ -300,6 +298,7 @@ class Controller:
             x=x,
             problem=problem,
             grasp=health,
+            warning=self.transition.warning,
         )
         return command, diag
 
@@ -329,148 +328,38 @@ class Controller:
         opposed = self.yielding.opposed
         return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed)
 
-    def _begin_transition(self, goal: str) -> None:
-        """Toward ``goal`` from the active configuration, in its stages.
-
-        "centre" (:func:`needs_centring`): the centre onto fingers 1 and 2's pivot axes, in
-        the source configuration; "turn": the pivots and the joining fingers; "seat": the
-        joining fingers, pressing, come to rest on the object (the model's gap closes before
-        the real one where the estimate is a fraction of a millimetre off); "settle"
-        (:func:`needs_settling`): the centre to the goal's nominal one, in the goal.
-        """
-        self.progress.restart()
-        source = self.active
-        roles = self.layout_for(source, goal).roles
-        self._joining = tuple(i for i, r in roles.items() if r is Role.APPROACH)
-        stages = ["turn"]
-        if goal != source and needs_centring(source, goal) and not self._centred(source):
-            stages.insert(0, "centre")
-        if self._joining:
-            stages.append("seat")
-        if goal != source and needs_settling(source, goal):
-            stages.append("settle")
-        self._stages, self._stage = tuple(stages), 0
-        self._enter_stage(goal)
-
-    def _enter_stage(self, goal: str) -> None:
-        """Start stage ``self._stage`` of the transition toward ``goal``."""
-        stage = self._stages[self._stage]
-        self.centring = None
-        self._blocked_s = 0.0
-        if stage == "turn":
-            self.layout = self.layout_for(self.active, goal)
-            return
-        if stage == "seat":
-            self.layout = self.layout_for(goal, goal)
-            self._seated_s = self._seat_s = 0.0
-            return
-        s = self.settings
-        if stage == "centre":
-            centre, axes = self.turn_centre_G(), held_axes(self.active)
-            self.layout = self.layout_for(self.active, self.active)
-        else:  # settle
-            centre, axes = self.nominal_centre_G(goal), held_axes(goal)
-            self.layout = self.layout_for(goal, goal)
-        self.centring = Centring(
-            goal,
-            centre,
-            axes,
-            s.centring_gain_1_s,
-            s.centring_speed_m_s,
-            s.centring_tolerance_m,
-            s.centring_timeout_s,
-        )
-
-    def _next_stage(self, goal: str) -> None:
-        """The current stage is done: the next one, or the goal settled."""
-        self._stage += 1
-        self.centre_hold.reset()
-        if self._stage < len(self._stages):
-            self._enter_stage(goal)
-        else:
-            self.centring = None
-            self.layout = self.layout_for(goal, goal)
-
-    def _progress(
-        self, problem: QPProblem, theta_dot: np.ndarray, q_dot: np.ndarray, elapsed_s: float
-    ) -> float:
-        """The transition's progress (0..1; 1 when settled), advancing its stages."""
-        if self.settled:
-            return 1.0
-        stage = self._stages[self._stage] if self._stage < len(self._stages) else ""
-        if stage == "seat":
-            fraction = self._seat(theta_dot, elapsed_s)
-            if fraction >= 1.0:
-                self._next_stage(self.layout.goal)
-                return 1.0 if self.settled else self._stage / len(self._stages)
-        elif self.centring is not None:
-            fraction = self.centring.fraction
-        else:
-            fraction, reached = self.progress.update(
-                problem.pivot_error_rad, problem.approach_gap_m
-            )
-            near = (
-                problem.pivot_error_rad <= self.settings.pivot_tolerance_rad
-                and problem.approach_gap_m <= self.settings.seat_gap_m
-            )
-            if near and self._blocked(theta_dot, q_dot, elapsed_s):
-                reached = True  # the joining fingers stand on the object short of the model
-            if reached:
-                self._next_stage(self.layout.goal)
-                return 1.0 if self.settled else self._stage / len(self._stages)
-        return min((self._stage + fraction) / len(self._stages), 0.999)
-
-    def _blocked(self, theta_dot: np.ndarray, q_dot: np.ndarray, elapsed_s: float) -> bool:
-        """Whether the joining fingers have stood still while commanded to close.
-
-        A proximal asked to close at more than five times its measured rate for
-        ``seat_time_s`` is against the object: the estimate puts the object a fraction of
-        a millimetre further, and the model's gap never closes.
-        """
-        if not self._joining:
-            return False
-        j = PROXIMAL_IDX[[i - 1 for i in self._joining]]
-        asked = np.abs(q_dot[j])
-        stopped = (asked > 1e-3) & (np.abs(theta_dot[j]) < 0.2 * asked)
-        self._blocked_s = self._blocked_s + elapsed_s if stopped.all() else 0.0
-        return self._blocked_s >= self.settings.seat_time_s
-
-    def _seat(self, theta_dot: np.ndarray, elapsed_s: float) -> float:
-        """The seat stage's fraction: the joining proximals at rest for ``seat_time_s``."""
-        s = self.settings
-        self._seat_s += elapsed_s
-        speed = np.abs(theta_dot[PROXIMAL_IDX[[i - 1 for i in self._joining]]])
-        self._seated_s = self._seated_s + elapsed_s if speed.max() < s.seat_speed_rad_s else 0.0
-        if self._seat_s >= s.seat_timeout_s:
-            return 1.0
-        return min(self._seated_s / s.seat_time_s, 1.0)
+    def _follow_transition(self) -> None:
+        """The layout of the transition's running stage; the centre hold restarts per stage."""
+        t = self.transition
+        if t.entered != self._entered:
+            self._entered = t.entered
+            self.centre_hold.reset()
+        self.layout = self.layout_for(*t.pair)
 
     def nominal_centre_G(self, name: str) -> np.ndarray:
         """The centre [m] (G) of configuration ``name``'s nominal grasp of this object."""
-        radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
-        return nominal_grasp(name, radius, self.model).object_position_G.copy()
-
-    def _centred(self, source: str) -> bool:
-        """Whether the centre is already on the turn centre (along ``source``'s axes)."""
-        error = centre_error_G(
-            self.turn_centre_G(), self.odometry.pose_G.translation, held_axes(source)
-        )
-        return bool(np.linalg.norm(error) <= self.settings.centring_tolerance_m)
+        centre = self._nominal_centres.get(name)
+        if centre is None:
+            radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
+            centre = nominal_grasp(name, radius, self.model).object_position_G.copy()
+            centre.flags.writeable = False
+            self._nominal_centres[name] = centre
+        return centre
 
     def turn_centre_G(self) -> np.ndarray:
         """Where the centre is on fingers 1 and 2's pivot axes [m] (G), for this object."""
-        if self._turn_centre_G is None:
-            self._turn_centre_G = self.nominal_centre_G(CENTRE_CONFIGURATION)
-        return self._turn_centre_G
+        return self.transition.turn_centre_G()
+
+    def planned_centre_G(self, goal: str) -> np.ndarray:
+        """Where a switch to ``goal`` from here would take the centre [m] (G), by its stages."""
+        return self.transition.planned_centre_G(self.active, goal, self.odometry.pose_G.translation)
 
     def _centre(self, target: Target, twist_d: np.ndarray, elapsed_s: float) -> Target:
         """The target the QP tracks: the centring stage's, or the user's with the hold."""
-        if self.centring is None:
+        velocity = self.transition.centre_velocity(self.odometry.pose_G.translation, elapsed_s)
+        self._follow_transition()
+        if velocity is None:
             return self._hold_centre(target, twist_d)
-        velocity, ready = self.centring.update(self.odometry.pose_G.translation, elapsed_s)
-        if ready:  # the next stage from here (the user's twist, zero while they wait)
-            self._next_stage(self.centring.goal)
-            return target if self.centring is None else self._centre(target, twist_d, 0.0)
         twist = np.concatenate((velocity, np.zeros(3)))
         return Target(twist, target.configuration, None)
 
@@ -571,5 +460,6 @@ class Controller:
             active=self.settled,
             object_pose_G=self.odometry.pose_G,
             grasp=grasp,
+            warning=self.transition.warning,
         )
         return Command(hold, np.zeros(N_Q), self.effort_limits), diag

@@ -43,6 +43,7 @@ class Diagnostics:
     x: np.ndarray | None = None
     problem: QPProblem | None = None
     grasp: GraspHealth | None = None  # per-finger contact state (None before the first tick)
+    warning: str = ""  # what did not go as planned in the last transition (empty: nothing)
 
     @property
     def active_limits(self) -> list[str]:
