@@ -46,10 +46,12 @@ def assert_rate(achieved: float, commanded: float) -> None:
 class System:
     """Sim and controller started for one test module, plus a client session."""
 
-    def __init__(self, tmp: Path, mode: str = "VVV") -> None:
+    def __init__(self, tmp: Path, mode: str = "VVV", radius_m: float | None = None) -> None:
         self.port = free_port()
         self.keys = Keys(f"test/it{self.port}")
-        self.procs = Processes(self.port, tmp, mode=mode, prefix=self.keys.prefix)
+        self.procs = Processes(
+            self.port, tmp, mode=mode, prefix=self.keys.prefix, radius_m=radius_m
+        )
         self.procs.__enter__()
         self.session = open_session(make_config(connect=[f"tcp/127.0.0.1:{self.port}"]))
         wait_alive(self.session, self.keys, ["sim", "controller"], timeout_s=60.0)
@@ -229,6 +231,34 @@ def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> 
             assert_rate(achieved, commanded)
             system.drive([-v for v in lin], [-v for v in ang], duration)  # come back
             assert math.isfinite(achieved)
+    finally:
+        system.close()
+
+
+@pytest.mark.parametrize("radius_m", [0.02, 0.045])
+def test_the_ends_of_the_size_range_over_zenoh(tmp_path: Path, radius_m: float) -> None:
+    """R 20 and 45 mm through real processes: VVV R_Z and T_Y within ±10 % (issue 9).
+
+    Each rate is measured in the sim's time over the last second of a 1.3 s command (the
+    first 0.3 s is the rollers' ramp), so a descheduled controller slows it only when it
+    misses the 0.2 s twist watchdog.
+    """
+    system = System(tmp_path, mode="VVV", radius_m=radius_m)
+    try:
+        for k, lin, ang in [(5, (0, 0, 0), (0, 0, 0.5)), (1, (0, 0.01, 0), (0, 0, 0))]:
+            system.drive(lin, ang, 0.3)
+            first, last = system.drive(lin, ang, 1.0)
+            dt = last.stamp - first.stamp
+            if k < 3:
+                achieved = (last.position[k] - first.position[k]) / dt
+            else:
+                achieved = angular_rate(first, last, dt)[k - 3]
+            commanded = (*lin, *ang)[k]
+            print(f"R {1e3 * radius_m:.0f} mm, axis {k}: {achieved:.4f} of {commanded}")
+            assert achieved / commanded == pytest.approx(1.0, abs=0.10)
+            system.drive([-v for v in lin], [-v for v in ang], 1.3)  # come back
+        status = system.controller_status()
+        assert status is not None and status.state != "fault", status
     finally:
         system.close()
 

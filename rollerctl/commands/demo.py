@@ -237,13 +237,28 @@ class Processes:
         mode: str = "VVV",
         prefix: str = "rollerctl/demo",
         record: bool = False,
+        radius_m: float | None = None,
     ) -> None:
+        """Commands for the sim and controller (and the recorder) on one loopback port.
+
+        Args:
+            port: the sim listens on ``tcp/127.0.0.1:port``, the others connect to it.
+            out: the processes' logs (and the recording) go here.
+            speed: the sim's real-time factor.
+            extra: further controller arguments.
+            mode: the configuration both start in.
+            prefix: the key prefix of the hand.
+            record: also run ``rollerctl record`` into ``out/run.mcap``.
+            radius_m: the sphere's radius for sim and controller (default: nominal).
+        """
         self.port = port
         self.out = out
         self.procs: dict[str, subprocess.Popen] = {}
         endpoint = f"tcp/127.0.0.1:{port}"
         py = [sys.executable, "-m", "rollerctl.cli"]
         common = ["--mode", mode, "--prefix", prefix]
+        if radius_m is not None:
+            common += ["--radius", str(radius_m)]
         self.commands = {
             "sim": [*py, "sim", "--listen", endpoint, "--speed", str(speed), *common],
             "controller": [
