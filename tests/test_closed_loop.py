@@ -203,3 +203,25 @@ def test_leaving_finger_opens_and_holds_its_pivot(model):
     assert plant.theta_rad[7] == pytest.approx(np.pi / 2, abs=1e-9)
     assert q_dot[8] == 0.0
     assert plant.theta_rad[6] < np.radians(-20.0)
+
+
+def test_the_estimate_follows_the_joint_angles_not_the_reported_rates(model):
+    """VVV R_Z for 1 s with every joint reporting a zero rate: the estimate turns as with the true.
+
+    It integrates the joints' displacement (a micro servo reports no rate at all).
+    """
+    nu_d = np.array([0, 0, 0, 0, 0, 0.5])
+    poses = {}
+    for reported in ("true", "zero"):
+        ctl, plant = _setup(model, "VVV")
+        q_dot = np.zeros(9)
+        for _ in range(500):
+            rates = q_dot if reported == "true" else np.zeros(9)
+            cmd, _ = ctl.step(JointState(plant.theta_rad, rates), Target(nu_d, "VVV"), 0.002, 0.002)
+            q_dot = cmd.velocity_rad_s
+            plant.step(q_dot, 0.002, SOFT12)
+        poses[reported] = (ctl.object_pose_G, plant.object_pose_G)
+    turned = pin.log3(poses["true"][0].rotation)[2]
+    assert turned == pytest.approx(0.5, rel=0.02)
+    gap = pin.log3(poses["zero"][0].rotation @ poses["true"][0].rotation.T)
+    assert np.linalg.norm(gap) < 1e-3  # the first tick's rate (zero) is the only difference

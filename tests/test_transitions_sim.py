@@ -123,3 +123,31 @@ def test_a_transition_that_goes_as_planned_leaves_no_warning():
             break
     assert diag.active and warnings == {""}
     assert loop.controller.transition_stages[0] == "centre"
+
+
+def test_the_estimate_follows_the_v_to_h_turn_about_x():
+    """VV× → HH×: the pivots turn the ball 90° about X; the estimate within 0.5° of it.
+
+    PyBullet's position-controlled pivots report rates 5 % below their motion: an estimate
+    integrating the reported rates read 84.8° for the truth's 89.5°.
+    """
+    import numpy as np
+    import pinocchio as pin
+    from rollerctl.sim.lockstep import Lockstep
+
+    loop = Lockstep("VVx")
+    loop.run(np.zeros(6), 0.1)
+
+    def truth():
+        x, y, z, w = loop.scene.object_state().orientation_xyzw
+        return pin.Quaternion(w, x, y, z).normalized().matrix()
+
+    truth0, estimate0 = truth(), loop.controller.object_pose_G.rotation.copy()
+    loop.mode = "HHx"
+    for _ in range(1500):  # 3 s
+        if loop.tick(np.zeros(6)).active:
+            break
+    turned = np.degrees(pin.log3(truth() @ truth0.T))
+    estimated = np.degrees(pin.log3(loop.controller.object_pose_G.rotation @ estimate0.T))
+    assert abs(turned[0]) > 85.0, turned
+    assert np.linalg.norm(estimated - turned) < 0.5, (estimated, turned)

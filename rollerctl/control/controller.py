@@ -120,6 +120,8 @@ class Controller:
         self.last_command: Command | None = None
         self.grasp_monitor = GraspMonitor(settings)
         self._expected_press = np.zeros(3)  # the last command's press per finger [rad]
+        self._last_theta_rad: np.ndarray | None = None  # the last tick's measured angles
+        self._continuous = ~np.isfinite(self.model.upper_rad)  # joints without end stops
         #: Why the controller holds instead of manipulating (a lost object), until cleared.
         self.fault: str | None = None
         #: Where the last tick's time went [µs]: estimate, context, assembly, solve, command.
@@ -178,6 +180,7 @@ class Controller:
             self._follow_transition()
         self.last_problem = None
         self.last_command = None
+        self._last_theta_rad = None
         self._expected_press[:] = 0.0
         self.yielding.reset()
         self.reference.reset()
@@ -239,8 +242,9 @@ class Controller:
             )
             self._follow_transition()
         health = None
+        moved = self._joint_motion(theta, theta_dot, elapsed_s)
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
-            self.odometry.integrate(self.last_problem.odometry_rows(), theta_dot, elapsed_s)
+            self.odometry.integrate(self.last_problem.odometry_rows(), moved, elapsed_s)
             health = self._judge_grasp(theta, theta_dot, elapsed_s)
             if health.lost and self.fault is None:
                 self.fault = health.reason
@@ -301,6 +305,25 @@ class Controller:
             warning=self.transition.warning,
         )
         return command, diag
+
+    def _joint_motion(
+        self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float
+    ) -> np.ndarray:
+        """The joints' displacement since the last tick, per ``elapsed_s`` [rad/s] (9).
+
+        The estimate integrates what the joints moved, not the rates they report: the
+        integral then follows the measured angles exactly (PyBullet's position-controlled
+        pivots report 5 % less than they move through a V ↔ H turn; a micro servo reports
+        no rate at all; a state read on two ticks counts once). Continuous joints (the
+        rollers) are unwrapped. The first tick, with no angles before it, takes the rates.
+        """
+        last, self._last_theta_rad = self._last_theta_rad, theta.copy()
+        if last is None:
+            return theta_dot
+        moved = theta - last
+        wrap = self._continuous
+        moved[wrap] = (moved[wrap] + math.pi) % (2.0 * math.pi) - math.pi
+        return moved / elapsed_s
 
     def _judge_grasp(
         self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float
