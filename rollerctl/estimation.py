@@ -59,6 +59,7 @@ def fit_centre(
     roller_length_m: float,
     target_gap_m: float = 0.0,
     iterations: int = 2,
+    clear_m: float = CLEAR_M,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The centre (3) that best fits the contact gaps of ``fingers``, and their gaps at the start.
 
@@ -72,6 +73,8 @@ def fit_centre(
         roller_length_m: roller length L.
         target_gap_m: the gap the fit aims at (negative: the contacts' compression).
         iterations: Gauss-Newton iterations.
+        clear_m: a finger this far from the object at the start is clear of it (weight 0;
+            ``inf``: every finger is known to touch it).
 
     Raises:
         ContactError: the centre lies on a roller axis.
@@ -94,7 +97,7 @@ def fit_centre(
             # A finger clear of the object does not measure its centre: each contact counts
             # with a weight falling from 1 (touching or compressed) to 0 at CLEAR_M, so that
             # a finger drifting in and out of contact never switches the fit abruptly.
-            weights = clamp(1.0 - gaps0 / CLEAR_M, 0.0, 1.0)
+            weights = clamp(1.0 - gaps0 / clear_m, 0.0, 1.0)
             if not weights.any():
                 break
         delta = _centre_step(found.normal_G, found.gap_m, np.sqrt(weights), target_gap_m)
@@ -112,6 +115,7 @@ def fit_centre_to_contacts(
     fingers: tuple[int, ...],
     target_gap_m: float = 0.0,
     iterations: int = 2,
+    clear_m: float = CLEAR_M,
 ) -> tuple[pin.SE3, np.ndarray]:
     """:func:`fit_centre` at joint angles ``theta``: the corrected pose and the starting gaps.
 
@@ -123,6 +127,7 @@ def fit_centre_to_contacts(
         fingers: fingers in contact.
         target_gap_m: the gap the fit aims at (negative: the contacts' compression).
         iterations: Gauss-Newton iterations.
+        clear_m: see :func:`fit_centre`.
     """
     model.update(theta)
     p = model.params
@@ -135,5 +140,6 @@ def fit_centre_to_contacts(
         p.roller_length,
         target_gap_m,
         iterations,
+        clear_m,
     )
     return pin.SE3(pose_G.rotation, centre), gaps0

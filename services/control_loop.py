@@ -36,6 +36,7 @@ from rollerctl.contact import pose_from_position
 from rollerctl.control import Controller, Diagnostics, Target
 from rollerctl.control import JointState as MeasuredJoints
 from rollerctl.control.grasp_health import GraspHealth
+from rollerctl.control.lifecycle import HOLDING, GraspLifecycle
 from rollerctl.messages import GraspState, JointCommand, JointState, ObjectState
 from rollerctl.params import FINGERS, JOINT_NAMES
 from rollerctl.ratelimit import RateLimitedLog
@@ -68,6 +69,7 @@ class LoopStats:
     rejected_incomplete: int = 0
     rejected_suspect_jump: int = 0
     mode_changes: int = 0
+    refused_not_holding: int = 0  # twists and modes refused while the hand holds nothing
     holds: int = 0
     last_tick_us: float = 0.0
     max_tick_us: float = 0.0
@@ -82,6 +84,7 @@ class LoopStats:
     limited: str = ""  # the commanded axes delivered below LIMITED_FRACTION, and why
     warning: str = ""  # what did not go as planned in the last transition
     tick_us: list[float] = field(default_factory=list)  # recent tick times (bounded)
+    lifecycle: str = HOLDING  # open, closing, holding or releasing
 
     def record_tick_us(self, us: float, keep: int = 4096) -> None:
         """Keep a tick's duration [µs] (the last ``keep``)."""
@@ -166,8 +169,12 @@ class ControlLoop:
         max_catch_up_s: float = MAX_CATCH_UP_S,
         clock: Callable[[], float] = time.monotonic,
         wall_clock: Callable[[], float] = time.time,
+        lifecycle: GraspLifecycle | None = None,
     ) -> None:
-        """A loop at ``period_s`` [s] on ``clock`` (monotonic [s]); stamps from ``wall_clock``."""
+        """A loop at ``period_s`` [s] on ``clock`` (monotonic [s]); stamps from ``wall_clock``.
+
+        ``lifecycle``: the grasp's (default: holding the controller's assumed grasp).
+        """
         self.controller = controller
         self.period_s = period_s
         self.twist_timeout_s = twist_timeout_s
@@ -182,6 +189,10 @@ class ControlLoop:
         self._last_state: tuple[np.ndarray, float] | None = None  # (positions, receive time)
         self._state_stale = False
         self._velocity_limit = controller.model.velocity_limit_rad_s
+        self.lifecycle = lifecycle or GraspLifecycle(
+            controller.model, state=HOLDING, configuration_name=controller.active
+        )
+        self.stats.lifecycle = self.lifecycle.state
 
     def set_mode(self, mode: str) -> bool:
         """Make ``mode`` the goal configuration; False (logged) for an unknown name.
@@ -192,6 +203,12 @@ class ControlLoop:
         if mode not in MODES:
             self.errors_log.warning("mode", "mode %r refused", mode)
             return False
+        if not self.lifecycle.holding:
+            self.stats.refused_not_holding += 1
+            self.errors_log.warning(
+                "not_holding", "mode %s refused: the hand is %s", mode, self.lifecycle.state
+            )
+            return False
         if self.controller.fault is not None:
             log.info("re-armed after: %s", self.controller.fault)
             self.controller.clear_fault()
@@ -199,6 +216,43 @@ class ControlLoop:
             self.goal = mode
             self.stats.mode_changes += 1
             log.info("configuration goal -> %s", mode)
+        return True
+
+    def grasp(self, configuration_name: str, radius_m: float | None = None) -> bool:
+        """Close on the object in ``configuration_name`` (from open); False, logged: refused.
+
+        ``radius_m``: the object's size, when given, must be the one the controller was
+        started for (its grip and grasps are built for it).
+        """
+        life, shape = self.lifecycle, self.controller.shape
+        radius = getattr(shape, "radius_m", None)
+        why = ""
+        if configuration_name not in MODES:
+            why = f"unknown configuration {configuration_name!r}"
+        elif self._last_state is None:
+            why = "no state/joints yet"
+        elif life.state != "open":
+            why = f"the hand is {life.state}, not open"
+        elif radius_m is not None and radius is not None and abs(radius_m - radius) > 1e-3:
+            why = (
+                f"a {1e3 * radius_m:.0f} mm ball: the controller was started for "
+                f"{1e3 * radius:.0f} mm (--radius)"
+            )
+        if why:
+            self.errors_log.warning("grasp", "grasp refused: %s", why)
+            life.reason = f"grasp refused: {why}"
+            return False
+        life.close(self._last_state[0], configuration_name, shape)
+        log.info("closing in %s", configuration_name)
+        return True
+
+    def release(self) -> bool:
+        """Let go of the object (or open the hand): rollers stopped, fingers opening."""
+        if self._last_state is None:
+            return False
+        self.lifecycle.release(self._last_state[0])
+        self.controller.clear_fault()
+        log.info("releasing")
         return True
 
     def hold_command(self) -> JointCommand | None:
@@ -253,6 +307,8 @@ class ControlLoop:
         )
         self._last_step_s = now
         ctl = self.controller
+        if not self.lifecycle.holding:
+            return self._lifecycle_tick(joints.position_rad, twist_G, elapsed)
         try:
             if measured is not None:
                 ctl.correct(
@@ -297,6 +353,38 @@ class ControlLoop:
         s.detail = "running"
         s.record_tick_us((time.perf_counter() - t0) * 1e6)
         return TickOutput(cmd, diag, measured is not None, ctl.orientation_known)
+
+    def _lifecycle_tick(
+        self, theta: np.ndarray, twist_G: np.ndarray, elapsed_s: float
+    ) -> TickOutput:
+        """Open, closing or releasing: the lifecycle commands the joints; twists are refused."""
+        life, s = self.lifecycle, self.stats
+        before = life.state
+        life.update(theta, elapsed_s)
+        if life.state != before:
+            log.info("grasp %s -> %s%s", before, life.state, f": {life.reason}" * bool(life.reason))
+        s.lifecycle = life.state
+        if life.holding:  # the object found: the controller starts from it
+            self.controller.reset(life.found_pose_G, life.configuration, orientation_known=False)
+            self.goal = life.configuration
+            s.detail = "running"
+            return TickOutput(self.hold_command(), None, orientation_known=False)
+        if twist_G.any():
+            s.refused_not_holding += 1
+            self.errors_log.warning("not_holding", "cmd/twist refused: the hand is %s", life.state)
+        s.detail = life.state if not life.reason else f"{life.state} ({life.reason})"
+        s.qp_status, s.configuration, s.transition_progress = "idle", life.configuration, 1.0
+        positions, rates, efforts = life.targets()
+        cmd = JointCommand(
+            name=list(JOINT_NAMES),
+            position=positions.tolist(),
+            velocity=rates.tolist(),
+            effort=efforts.tolist(),
+            stamp=self.wall_clock(),
+        )
+        self._last_good = cmd
+        s.ticks += 1
+        return TickOutput(cmd, None, orientation_known=False)
 
     def _accept(self, state: JointState, received_s: float) -> MeasuredJoints | None:
         """The measured joints of a complete, plausible state (None: rejected and counted)."""

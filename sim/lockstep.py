@@ -24,6 +24,7 @@ from rollerctl.sim.scene import ObjectSpec, Scene
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller, Diagnostics
+from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle
 from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointState
 from rollerctl.model import HandModel
@@ -78,8 +79,10 @@ class Lockstep:
         scene: Scene | None = None,
         grip_effort: float | None = None,
         friction: float = NOMINAL_SPHERE.friction,
+        start: str = "grasp",
+        object_at: np.ndarray | None = None,
     ) -> None:
-        """A settled grasp of a sphere and its controller.
+        """A settled grasp of a sphere (or the hand open beside it) and its controller.
 
         Args:
             mode: the configuration the hand starts in.
@@ -90,6 +93,10 @@ class Lockstep:
             grip_effort: one proximal effort [N·m] for every configuration instead of the
                 grip table.
             friction: Coulomb friction of the ball on the rollers (scene and grip table).
+            start: "grasp" (the ball placed in ``mode``'s nominal grasp, the controller
+                holding it) or "open" (the hand open, the ball on a stand at ``object_at``,
+                default the nominal grasp's centre; the hand takes it with ``grasp``).
+            object_at: where the ball rests with ``start="open"`` [m] (G).
         """
         # The controller first: when it cannot be built (no grasp of this sphere), no
         # PyBullet client is left open.
@@ -105,13 +112,23 @@ class Lockstep:
             effort_limits=efforts,
         )
         self.scene = scene or Scene(ObjectSpec.sphere(radius_m, mass_kg, friction))
-        self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
+        lifecycle = GraspLifecycle(model, state=HOLDING, configuration_name=mode)
+        if start == "open":
+            lifecycle.state = OPEN
+            at = grasp.object_position_G if object_at is None else np.asarray(object_at)
+            q_open = lifecycle.open_pose(grasp.q, mode)
+            self.scene.place_on_stand(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
+        elif start == "grasp":
+            self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
+        else:
+            raise ValueError(f"start {start!r}: expected 'grasp' or 'open'")
         self.dt_s = control_period_s
         self.substeps = max(1, round(control_period_s / self.scene.timestep_s))
         self.loop = ControlLoop(
             controller,
             control_period_s,
             clock=lambda: self.scene.time_s,
+            lifecycle=lifecycle,
         )
         self.last: Diagnostics | None = None
 

@@ -107,6 +107,7 @@ DEFAULT_SQUEEZE_EFFORT = 0.3  # [N·m]
 DEFAULT_SQUEEZE_RAD = math.radians(1.5)
 SETTLE_S = 0.6  # [s] sim time to settle the grasp before the sim reports ready
 CONTACT_SEARCH_M = 0.003  # [m] a roller this close to the object is in the grasp
+STAND_RADIUS_M = 0.006  # [m] the stand an object rests on before a grasp (place_on_stand)
 COMMAND_TIMEOUT_S = 0.1  # [s] older joint commands are stale: rollers stop, joints hold
 
 
@@ -293,6 +294,7 @@ class Scene:
         self.object = self._create_object(obj)
         self._set_contact_dynamics()
         self.fingers_in_grasp: tuple[int, ...] = ()
+        self.stand: int | None = None  # the stand an object rests on (place_on_stand)
         # current targets, per joint name
         self._position = {n: 0.0 for n in JOINT_NAMES}
         self._velocity = {n: 0.0 for n in JOINT_NAMES}
@@ -376,6 +378,51 @@ class Scene:
         pybullet.resetBaseVelocity(self.object, (0, 0, 0), (0, 0, 0), physicsClientId=c)
         self._held = False
         self._apply()
+
+    def place_on_stand(
+        self,
+        q_by_name: Mapping[str, float],
+        object_position_G: Iterable[float],
+        stand_radius_m: float = STAND_RADIUS_M,
+    ) -> None:
+        """The hand at ``q_by_name`` and the object resting free on a stand at its position.
+
+        The stand is a fixed cylinder from the palm up to the object's lowest point (a
+        PyBullet body, so that a released object falls back onto it); the object is dropped
+        from just above it and settles.
+        """
+        position = np.array([float(v) for v in object_position_G])
+        bottom = position[2] - self.object_half_height_m()
+        if self.stand is not None:
+            pybullet.removeBody(self.stand, physicsClientId=self.client)
+        shape = pybullet.createCollisionShape(
+            pybullet.GEOM_CYLINDER,
+            radius=stand_radius_m,
+            height=bottom,
+            physicsClientId=self.client,
+        )
+        visual = pybullet.createVisualShape(
+            pybullet.GEOM_CYLINDER,
+            radius=stand_radius_m,
+            length=bottom,
+            rgbaColor=(0.6, 0.6, 0.6, 1.0),
+            physicsClientId=self.client,
+        )
+        self.stand = pybullet.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            baseVisualShapeIndex=visual,
+            basePosition=(position[0], position[1], 0.5 * bottom),
+            physicsClientId=self.client,
+        )
+        self.reset(q_by_name, position + np.array([0.0, 0.0, 5e-4]))
+        self.fingers_in_grasp = ()
+        self.step(max(1, round(SETTLE_S / self.timestep_s)))
+
+    def object_half_height_m(self) -> float:
+        """Half the object's vertical extent [m] (its radius for a sphere)."""
+        lo, hi = pybullet.getAABB(self.object, physicsClientId=self.client)
+        return 0.5 * (hi[2] - lo[2])
 
     def _roller_distance_m(self, finger: int) -> float:
         pts = pybullet.getClosestPoints(

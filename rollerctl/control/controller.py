@@ -171,10 +171,18 @@ class Controller:
             )
         return layout
 
-    def reset(self, object_pose_G: pin.SE3, configuration_name: str | None = None) -> None:
-        """Restart the estimate (and optionally the configuration) from a known pose."""
+    def reset(
+        self,
+        object_pose_G: pin.SE3,
+        configuration_name: str | None = None,
+        orientation_known: bool = True,
+    ) -> None:
+        """Restart the estimate (and optionally the configuration) from a pose.
+
+        ``orientation_known``: False when only the centre is known (found by a close).
+        """
         self.odometry.reset(object_pose_G)
-        self.orientation_known = True
+        self.orientation_known = orientation_known
         if configuration_name is not None:
             self.transition.settle_at(configuration_name)
             self._follow_transition()

@@ -1,0 +1,242 @@
+"""The grasp's lifecycle: open, closing, holding, releasing — the hand takes an object.
+
+- **open**: the proximals at the open pose, the pivots where the configuration to grasp in
+  wants them, the rollers stopped. Nothing is held; twists are refused.
+- **closing** (:meth:`GraspLifecycle.close`): the used fingers' proximals close at
+  ``close_rate_rad_s`` with the low ``close_effort_nm`` toward the configuration's nominal
+  grasp and beyond it (``overshoot_rad``). A finger is on the object when its proximal
+  stands ``contact_lag_rad`` behind its target and has stopped (the current limit holds it
+  against the object) for ``contact_time_s``: its target then stays a preload ahead of the
+  measured angle. Every used finger on the object: the object's
+  centre is fitted to the contact angles (:func:`rollerctl.estimation.fit_centre_to_contacts`),
+  and the hand holds. A finger whose target reaches the end of the close without meeting
+  anything means no object there: the hand opens again and says so.
+- **holding**: the controller runs (its estimate starts at the fitted centre, orientation
+  unknown); twists and modes are accepted.
+- **releasing** (:meth:`GraspLifecycle.release`): the rollers stop and the proximals open at
+  ``close_rate_rad_s`` to the open pose; then **open**.
+
+The lifecycle commands the joints itself outside **holding** (:meth:`GraspLifecycle.targets`):
+positions, zero roller rates and the close effort. Pure: the loop gives it the measured
+angles and the elapsed time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.configurations import configuration, nominal_grasp
+from rollerctl.contact import ObjectShape, Sphere
+from rollerctl.estimation import fit_centre_to_contacts
+from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, HandModel
+from rollerctl.params import FINGERS
+
+__all__ = [
+    "CLOSING",
+    "HOLDING",
+    "OPEN",
+    "RELEASING",
+    "GraspLifecycle",
+    "LifecycleSettings",
+]
+
+OPEN, CLOSING, HOLDING, RELEASING = "open", "closing", "holding", "releasing"
+
+
+@dataclass(frozen=True)
+class LifecycleSettings:
+    """Speeds, efforts and thresholds of closing and releasing."""
+
+    open_proximal_rad: float = math.radians(-25.0)  # the open pose's proximal angle
+    close_rate_rad_s: float = math.radians(20.0)  # proximal targets close (and open) this fast
+    close_effort_nm: float = 0.15  # the proximals' current limit while closing [N·m]
+    overshoot_rad: float = math.radians(12.0)  # how far past the nominal grasp a close goes
+    contact_lag_rad: float = math.radians(1.5)  # a proximal this far behind its target ...
+    stall_rate_rad_s: float = math.radians(2.0)  # ... and slower than this: blocked
+    preload_rad: float = math.radians(1.0)  # a blocked finger's target ahead of its angle
+    contact_time_s: float = 0.05  # ... for this long: on the object
+    settle_s: float = 0.2  # every finger on the object this long before holding
+    open_tolerance_rad: float = math.radians(1.0)  # the open pose reached within this
+
+
+class GraspLifecycle:
+    """The lifecycle of one hand's grasp (:data:`OPEN`, :data:`CLOSING`, ... ).
+
+    Args:
+        model: the hand model (for the pre-grasp and the contact fit).
+        settings: speeds, efforts and thresholds.
+        state: the state it starts in (``holding``: a grasp assumed, as the sim's default
+            start; ``open``: the hand takes the object itself).
+        configuration_name: the configuration of the grasp (held, or to close in).
+    """
+
+    def __init__(
+        self,
+        model: HandModel,
+        settings: LifecycleSettings | None = None,
+        state: str = HOLDING,
+        configuration_name: str = "VVV",
+    ) -> None:
+        self.model = model
+        self.settings = settings or LifecycleSettings()
+        self.state = state
+        self.configuration = configuration_name
+        self.shape: ObjectShape = Sphere(0.03)
+        #: Why the last close or release ended as it did (empty while it runs).
+        self.reason = ""
+        #: The joints' position targets [rad] (None until the first measurement: held there).
+        self._targets: np.ndarray | None = None
+        self._goal = np.zeros(len(model.lower_rad))  # where closing or opening ends
+        self._fingers: tuple[int, ...] = ()
+        self._blocked_s = np.zeros(len(FINGERS))
+        self._sign = np.ones(len(FINGERS))  # +1: raising the proximal closes the finger
+        self._settled_s = 0.0
+        self._last_theta: np.ndarray | None = None
+        #: The object's pose found by the last close (None: none found yet).
+        self.found_pose_G: pin.SE3 | None = None
+
+    @property
+    def holding(self) -> bool:
+        """Whether the controller has the object (twists and modes accepted)."""
+        return self.state == HOLDING
+
+    def open_pose(self, theta: np.ndarray, configuration_name: str) -> np.ndarray:
+        """The open pose: proximals open, pivots at the configuration's grasp, rollers kept."""
+        grasp = nominal_grasp(configuration_name, self._radius(), self.model)
+        pose = np.array(theta, dtype=float)
+        pose[PROXIMAL_IDX] = self.settings.open_proximal_rad
+        pose[PIVOT_IDX] = grasp.q[PIVOT_IDX]
+        return self.model.clip_to_limits(pose)
+
+    def _radius(self) -> float:
+        return float(getattr(self.shape, "radius_m", 0.03))
+
+    def open(self, theta: np.ndarray, configuration_name: str | None = None) -> None:
+        """Open the hand (from any state): the proximals to the open pose."""
+        self.configuration = configuration_name or self.configuration
+        self._goal = self.open_pose(theta, self.configuration)
+        self._targets = np.array(theta, dtype=float)
+        self._targets[PIVOT_IDX] = self._goal[PIVOT_IDX]
+        self.state, self.reason = RELEASING, ""
+
+    def release(self, theta: np.ndarray) -> None:
+        """Let go: the rollers stop and the proximals open (then the hand is open)."""
+        self.open(theta)
+
+    def close(self, theta: np.ndarray, configuration_name: str, shape: ObjectShape) -> None:
+        """Close the used fingers of ``configuration_name`` on an object of ``shape``."""
+        self.configuration, self.shape = configuration_name, shape
+        grasp = nominal_grasp(configuration_name, self._radius(), self.model)
+        self._fingers = configuration(configuration_name).used
+        goal = self.open_pose(theta, configuration_name)
+        for i in self._fingers:
+            j = PROXIMAL_IDX[i - 1]
+            self._sign[i - 1] = self._closing_sign(grasp.q, i)
+            goal[j] = grasp.q[j] + self.settings.overshoot_rad * self._sign[i - 1]
+        self._goal = self.model.clip_to_limits(goal)
+        self._targets = np.array(theta, dtype=float)
+        self._targets[PIVOT_IDX] = self._goal[PIVOT_IDX]
+        self._blocked_s[:] = 0.0
+        self._settled_s = 0.0
+        self.found_pose_G = None
+        self.state, self.reason = CLOSING, ""
+
+    def _closing_sign(self, grasp_q: np.ndarray, finger: int) -> float:
+        """+1 if raising the proximal of ``finger`` closes it on the object, −1 if not."""
+        j = PROXIMAL_IDX[finger - 1]
+        return 1.0 if grasp_q[j] >= self.settings.open_proximal_rad else -1.0
+
+    def update(self, theta: np.ndarray, elapsed_s: float) -> None:
+        """Advance closing or releasing by ``elapsed_s`` for the measured angles ``theta``."""
+        if self._targets is None:  # open from the start: held where the joints are
+            self._targets = np.array(theta, dtype=float)
+        last, self._last_theta = self._last_theta, np.array(theta, dtype=float)
+        rate = np.zeros_like(theta) if last is None else (theta - last) / elapsed_s
+        if self.state == CLOSING:
+            self._close_step(theta, rate, elapsed_s)
+        elif self.state == RELEASING:
+            self._open_step(theta, elapsed_s)
+
+    def _slew(self, index: np.ndarray, elapsed_s: float) -> None:
+        """Move the targets ``index`` toward the goal at the close rate."""
+        step = self.settings.close_rate_rad_s * elapsed_s
+        delta = self._goal[index] - self._targets[index]
+        self._targets[index] += np.clip(delta, -step, step)
+
+    def _open_step(self, theta: np.ndarray, elapsed_s: float) -> None:
+        self._slew(PROXIMAL_IDX, elapsed_s)
+        error = np.abs(theta[PROXIMAL_IDX] - self._goal[PROXIMAL_IDX]).max()
+        if error <= self.settings.open_tolerance_rad:
+            self.state = OPEN
+
+    def _close_step(self, theta: np.ndarray, rate: np.ndarray, elapsed_s: float) -> None:
+        s = self.settings
+        on = []
+        for i in self._fingers:
+            k, j = i - 1, PROXIMAL_IDX[i - 1]
+            sign = self._sign[k]
+            lag = sign * (self._targets[j] - theta[j])
+            if lag >= s.contact_lag_rad and abs(rate[j]) < s.stall_rate_rad_s:
+                self._blocked_s[k] += elapsed_s
+            elif self._blocked_s[k] < s.contact_time_s:
+                self._blocked_s[k] = 0.0
+            if self._blocked_s[k] >= s.contact_time_s:  # on the object: press, stop closing
+                self._targets[j] = theta[j] + sign * s.preload_rad
+                on.append(i)
+            else:
+                self._slew(np.array([j]), elapsed_s)
+                if abs(self._goal[j] - theta[j]) <= s.open_tolerance_rad:
+                    self._refuse(theta, f"finger {i} closed to the end without meeting an object")
+                    return
+        self._settled_s = self._settled_s + elapsed_s if len(on) == len(self._fingers) else 0.0
+        if self._settled_s >= s.settle_s:
+            self._found(theta)
+
+    def _found(self, theta: np.ndarray) -> None:
+        """Every used finger on the object: its centre from the contact angles; holding."""
+        guess = nominal_grasp(self.configuration, self._radius(), self.model)
+        start = pin.SE3(np.eye(3), guess.object_position_G.copy())
+        pose, _ = fit_centre_to_contacts(
+            self.model, theta, self.shape, start, self._fingers, iterations=8, clear_m=math.inf
+        )
+        self.model.update(theta)
+        gaps = self.shape.contacts_with_rollers(
+            pose,
+            *self._roller_rows(),
+            self.model.params.roller_radius,
+            self.model.params.roller_length,
+            self._fingers,
+        ).gap_m
+        self.found_pose_G = pose
+        self.state = HOLDING
+        self.reason = (
+            f"holding in {self.configuration}: centre found "
+            f"{1e3 * np.linalg.norm(pose.translation - start.translation):.1f} mm from the "
+            f"nominal grasp's (gaps {np.array2string(1e3 * gaps, precision=2)} mm)"
+        )
+
+    def _roller_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        rollers = self.model.roller_kinematics().rows(self._fingers)
+        return rollers.centres_G, rollers.axes_G
+
+    def _refuse(self, theta: np.ndarray, why: str) -> None:
+        """A close that found nothing: open again, with the reason."""
+        self.open(theta)
+        self.reason = f"close refused: {why}"
+
+    def targets(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(positions [rad], rates [rad/s], efforts [N·m]) of the joints outside holding.
+
+        Rollers stopped; pivots and proximals at their targets; the proximals' effort the
+        close effort (never the grip), the others their limits.
+        """
+        if self._targets is None:
+            raise RuntimeError("GraspLifecycle.targets before the first update")
+        rates = np.zeros_like(self._targets)
+        efforts = self.model.effort_limit.copy()
+        efforts[PROXIMAL_IDX] = self.settings.close_effort_nm
+        return self._targets.copy(), rates, efforts
