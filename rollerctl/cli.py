@@ -11,6 +11,7 @@ from rollerctl.exceptions import RollerctlError, UsageError
 __all__ = ["COMMANDS", "EXTRAS", "main"]
 
 # name -> (module exposing ``main(argv) -> int``, one-line help)
+#: name -> ("module" or "module:function" whose ``main``-like entry takes argv, help).
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("rollerctl.commands.demo", "headless demo: sim + controller + scripted manipulation"),
     "sim": (
@@ -27,6 +28,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "rollerctl.commands.mode",
         "switch the configuration (Table II) and wait until it is in force",
     ),
+    "grasp": ("rollerctl.commands.grasp", "close the hand on the object and wait until it holds"),
+    "release": ("rollerctl.commands.grasp:main_release", "let go of the object (hand open)"),
+    "open": ("rollerctl.commands.grasp:main_open", "open the hand"),
     "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
     "ros": ("rollerctl.ros.adapter", "the hand as a ROS 2 node (rmw_zenoh conventions)"),
     "record": ("rollerctl.ros.record", "record every key of a running system to MCAP"),
@@ -80,8 +84,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rollerctl: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
     try:
-        module = importlib.import_module(COMMANDS[name][0])
-        return int(module.main(rest) or 0)
+        module_name, _, entry = COMMANDS[name][0].partition(":")
+        module = importlib.import_module(module_name)
+        return int(getattr(module, entry or "main")(rest) or 0)
     except UsageError as error:
         print(f"rollerctl {name}: error: {error}", file=sys.stderr)
         return 2

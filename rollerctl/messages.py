@@ -5,6 +5,8 @@ Every payload on the wire is a JSON object (UTF-8). One :mod:`msgspec` struct pe
 - :class:`Twist` (``cmd/twist``): ``linear[3]`` [m/s], ``angular[3]`` [rad/s], ``stamp`` [s];
   desired twist of the object's centre in the palm frame G. ``Twist.zero()`` stops.
 - :class:`ModeCommand` (``cmd/mode``): ``mode`` in :data:`MODES`.
+- :class:`GraspCommand` (``cmd/grasp``): ``action`` in :data:`GRASP_ACTIONS` (``close``
+  with a ``configuration`` and optionally the object's ``radius``).
 - :class:`JointCommand` (``cmd/joints``) and :class:`JointState` (``state/joints``):
   ``name[]``, ``position[]`` [rad], ``velocity[]`` [rad/s], ``effort[]``, ``stamp``;
   ``as_dict() -> {name: (position, velocity, effort)}``.
@@ -59,6 +61,8 @@ from rollerctl.params import JOINT_NAMES, limits_of
 __all__ = [
     "CHECK_REASONS",
     "CONTACT_STATES",
+    "GRASP_ACTIONS",
+    "LIFECYCLE_STATES",
     "MAX_ANGULAR_RAD_S",
     "MAX_CONTINUOUS_POSITION_RAD",
     "MAX_FUTURE_SKEW_S",
@@ -77,6 +81,7 @@ __all__ = [
     "STAMP_WINDOWS",
     "STATES",
     "TWIST_MAX_AGE_S",
+    "GraspCommand",
     "GraspState",
     "JointCommand",
     "JointState",
@@ -205,6 +210,34 @@ class ModeCommand(msgspec.Struct, kw_only=True):
             raise ValidationError("unknown_mode", f"{self.mode!r} is not one of {', '.join(MODES)}")
 
 
+#: ``cmd/grasp`` actions: close on the object, let go of it, open the hand.
+GRASP_ACTIONS = ("close", "release", "open")
+
+
+class GraspCommand(msgspec.Struct, kw_only=True):
+    """Take, let go of, or open the hand (``cmd/grasp``; docs/protocol.md, "The grasp")."""
+
+    action: str
+    configuration: str = "VVV"  # the configuration a close grasps in
+    radius: float | None = None  # the object's radius [m] (the controller's, if given)
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        if self.action not in GRASP_ACTIONS:
+            raise ValidationError(
+                "schema", f"action {self.action!r} is not one of {', '.join(GRASP_ACTIONS)}"
+            )
+        if self.configuration not in MODES:
+            raise ValidationError(
+                "unknown_mode", f"{self.configuration!r} is not one of {', '.join(MODES)}"
+            )
+        if self.radius is not None:
+            _finite("radius", [self.radius])
+            if not 0.005 <= self.radius <= 0.1:
+                raise ValidationError("out_of_range", f"radius {self.radius} m")
+        _stamp(self.stamp)
+
+
 class _Joints(msgspec.Struct, kw_only=True):
     name: list[str]
     position: list[float]  # [rad]
@@ -317,6 +350,10 @@ class Status(msgspec.Struct, kw_only=True):
 CONTACT_STATES: tuple[str, ...] = ("in_contact", "slipping", "lost", "not_pressing")
 
 
+#: The grasp's lifecycle states (rollerctl.control.lifecycle).
+LIFECYCLE_STATES = ("open", "closing", "holding", "releasing")
+
+
 class GraspState(msgspec.Struct, kw_only=True):
     """Per-finger contact state from the joints alone (``state/grasp``, controller → all).
 
@@ -328,8 +365,11 @@ class GraspState(msgspec.Struct, kw_only=True):
     grip: dict[str, float]
     reason: str = ""
     stamp: float = msgspec.field(default_factory=time.time)  # [s]
+    lifecycle: str = "holding"  # open, closing, holding or releasing (docs/protocol.md)
 
     def __post_init__(self) -> None:
+        if self.lifecycle not in LIFECYCLE_STATES:
+            raise ValidationError("schema", f"lifecycle {self.lifecycle!r}")
         for finger, state in self.contact.items():
             if finger not in ("1", "2", "3") or state not in CONTACT_STATES:
                 raise ValidationError("schema", f"contact {finger!r}: {state!r}")

@@ -103,9 +103,22 @@ class TickOutput:
     diagnostics: Diagnostics | None
     measured: bool = False  # an external pose measurement was blended in this tick
     orientation_known: bool = True  # the controller knows the estimate's orientation
+    lifecycle: str = HOLDING  # the grasp's lifecycle state (rollerctl.control.lifecycle)
+    lifecycle_reason: str = ""  # why the last close or release ended as it did
 
     def grasp_state(self, stamp: float) -> GraspState | None:
-        """``state/grasp`` from the tick's grasp health (None before the first judgement)."""
+        """``state/grasp`` from the tick's grasp health (None before the first judgement).
+
+        Outside ``holding`` no finger is judged: the lifecycle state and its reason.
+        """
+        if self.lifecycle != HOLDING:
+            return GraspState(
+                contact={},
+                grip={},
+                reason=self.lifecycle_reason,
+                stamp=stamp,
+                lifecycle=self.lifecycle,
+            )
         diag = self.diagnostics
         if diag is None or diag.grasp is None:
             return None
@@ -226,10 +239,11 @@ class ControlLoop:
         """
         life, shape = self.lifecycle, self.controller.shape
         radius = getattr(shape, "radius_m", None)
+        theta = life.measured_rad
         why = ""
         if configuration_name not in MODES:
             why = f"unknown configuration {configuration_name!r}"
-        elif self._last_state is None:
+        elif theta is None:
             why = "no state/joints yet"
         elif life.state != "open":
             why = f"the hand is {life.state}, not open"
@@ -242,15 +256,19 @@ class ControlLoop:
             self.errors_log.warning("grasp", "grasp refused: %s", why)
             life.reason = f"grasp refused: {why}"
             return False
-        life.close(self._last_state[0], configuration_name, shape)
+        life.close(theta, configuration_name, shape)
         log.info("closing in %s", configuration_name)
         return True
 
     def release(self) -> bool:
         """Let go of the object (or open the hand): rollers stopped, fingers opening."""
-        if self._last_state is None:
+        theta = self.lifecycle.measured_rad
+        if self._last_state is not None:
+            theta = self._last_state[0]
+        if theta is None:
+            self.errors_log.warning("grasp", "release refused: no state/joints yet")
             return False
-        self.lifecycle.release(self._last_state[0])
+        self.lifecycle.release(theta)
         self.controller.clear_fault()
         log.info("releasing")
         return True
@@ -384,7 +402,13 @@ class ControlLoop:
         )
         self._last_good = cmd
         s.ticks += 1
-        return TickOutput(cmd, None, orientation_known=False)
+        return TickOutput(
+            cmd,
+            None,
+            orientation_known=False,
+            lifecycle=life.state,
+            lifecycle_reason=life.reason,
+        )
 
     def _accept(self, state: JointState, received_s: float) -> MeasuredJoints | None:
         """The measured joints of a complete, plausible state (None: rejected and counted)."""

@@ -28,9 +28,17 @@ from rollerctl.configurations import MODES
 from rollerctl.configurations import TWIST_AXES as AXES
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller
+from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle
 from rollerctl.exceptions import ContactError, UsageError
 from rollerctl.grasp_force import uniform_grip
-from rollerctl.messages import JointState, ModeCommand, ObjectState, Status, Twist
+from rollerctl.messages import (
+    GraspCommand,
+    JointState,
+    ModeCommand,
+    ObjectState,
+    Status,
+    Twist,
+)
 from rollerctl.model import HandModel
 from rollerctl.params import NOMINAL_SPHERE
 from rollerctl.systemd import SystemdNotifier
@@ -84,6 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="proximal effort limit [N·m] (XM430 goal current) for every configuration "
         "(default: the grip-force QP of rollerctl.grasp_force from --mass and --friction)",
     )
+    p.add_argument(
+        "--start",
+        choices=["grasp", "open"],
+        default="grasp",
+        help="'grasp': holding --mode's nominal grasp (as the sim's default start); 'open': "
+        "the hand holds nothing until cmd/grasp closes it (rollerctl grasp)",
+    )
     p.add_argument("--log-level", default="INFO", help="logging level")
     add_zenoh_arguments(p)
     return p
@@ -105,8 +120,16 @@ class ControllerService:
             friction=args.friction,
             effort_limits=efforts,
         )
+        lifecycle = GraspLifecycle(
+            model, state=HOLDING if args.start == "grasp" else OPEN, configuration_name=args.mode
+        )
         self.loop = ControlLoop(
-            controller, self.dt_s, args.twist_timeout, args.state_timeout, MAX_CATCH_UP_S
+            controller,
+            self.dt_s,
+            args.twist_timeout,
+            args.state_timeout,
+            MAX_CATCH_UP_S,
+            lifecycle=lifecycle,
         )
         self.missed_deadlines = 0
         self._rate = (time.monotonic(), 0, 0.0)  # (window start, ticks then, rate [Hz])
@@ -138,6 +161,7 @@ class ControllerService:
             "rejected_incomplete": float(s.rejected_incomplete),
             "rejected_suspect_jump": float(s.rejected_suspect_jump),
             "holds": float(s.holds),
+            "refused_not_holding": float(s.refused_not_holding),
             "mode_changes": float(s.mode_changes),
             "last_tick_us": round(s.last_tick_us, 1),
             "max_tick_us": round(s.max_tick_us, 1),
@@ -154,20 +178,29 @@ class ControllerService:
         counters |= {
             f"remainder_{a}": round(float(r), 6) for a, r in zip(AXES, s.remainder, strict=True)
         }
-        state = (
-            "fault"
-            if s.detail.startswith("fault")
-            else "ok"
-            if s.detail == "running" and not (s.limited or s.warning)
-            else "degraded"
-        )
+        if s.lifecycle != HOLDING:  # open, closing, releasing: nothing held, nothing wrong
+            state = "degraded" if "refused" in s.detail else "ok"
+        elif s.detail.startswith("fault"):
+            state = "fault"
+        elif s.detail == "running" and not (s.limited or s.warning):
+            state = "ok"
+        else:
+            state = "degraded"
         return Status(component=COMPONENT, state=state, detail=detail, counters=counters)
+
+    def _grasp_command(self, command: GraspCommand) -> None:
+        """A ``cmd/grasp``: close (from open), release or open (from any state)."""
+        if command.action == "close":
+            self.loop.grasp(command.configuration, command.radius)
+        else:
+            self.loop.release()
 
     def run(self, node: Node) -> None:
         """The fixed-rate loop, until ``node.stop``; the last commands hold the grasp."""
         keys, args = node.keys, self.args
         twist_in = node.latest(keys.cmd_twist, Twist)
         mode_in = node.latest(keys.cmd_mode, ModeCommand)
+        grasp_in = node.latest(keys.cmd_grasp, GraspCommand)
         state_in = node.latest(keys.state_joints, JointState)
         pose_in = node.latest(keys.state_object_measured, ObjectState)
         cmd_pub = node.publisher(keys.cmd_joints)
@@ -176,7 +209,7 @@ class ControllerService:
         object_every = max(1, round(args.rate / args.object_rate))
         notifier = SystemdNotifier()
         notifier.ready()
-        modes_seen = 0
+        modes_seen = grasps_seen = 0
         iterations = 0
         next_tick = time.monotonic()
         while not node.stop.is_set():
@@ -194,6 +227,11 @@ class ControllerService:
                 mode = mode_in.get()
                 if mode is not None:
                     self.loop.set_mode(mode.mode)
+            if grasp_in.received != grasps_seen:
+                grasps_seen = grasp_in.received
+                grasp_cmd = grasp_in.get()
+                if grasp_cmd is not None:
+                    self._grasp_command(grasp_cmd)
             state, state_t = state_in.get_with_time()
             twist, twist_t = twist_in.get_with_time()
             twist_G = None if twist is None else np.array([*twist.linear, *twist.angular])
@@ -202,9 +240,10 @@ class ControllerService:
             if out.command is not None:
                 cmd_pub.put(out.command)
             iterations += 1
-            if out.diagnostics is not None and iterations % object_every == 0:
+            if iterations % object_every == 0:
                 stamp = time.time()
-                obj_pub.put(out.object_state(stamp))
+                if out.diagnostics is not None:
+                    obj_pub.put(out.object_state(stamp))
                 grasp = out.grasp_state(stamp)
                 if grasp is not None:
                     grasp_pub.put(grasp)

@@ -38,6 +38,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 from rollerctl.sim.scene import (
     COMMAND_TIMEOUT_S,
     DEFAULT_SQUEEZE_EFFORT,
@@ -49,8 +50,10 @@ from rollerctl.sim.scene import (
 from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.configurations import MODES, nominal_grasp
+from rollerctl.control.lifecycle import GraspLifecycle
 from rollerctl.exceptions import NoDisplay, RollerctlError, ValidationError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
+from rollerctl.model import HandModel
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.ratelimit import RateLimitedLog
 from rollerctl.systemd import SystemdNotifier
@@ -86,6 +89,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="object-neoprene Coulomb friction coefficient",
     )
     parser.add_argument("--mode", choices=MODES, default="VVV", help="initial configuration")
+    parser.add_argument(
+        "--start",
+        choices=["grasp", "open"],
+        default="grasp",
+        help="'grasp': the object in --mode's nominal grasp; 'open': the hand open, the object "
+        "on a stand (the controller, started with --start open, takes it: rollerctl grasp)",
+    )
+    parser.add_argument(
+        "--object-at",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        default=None,
+        help="with --start open: the object's centre on its stand [m] (default: --mode's "
+        "nominal grasp centre)",
+    )
     parser.add_argument(
         "--effort",
         type=float,
@@ -365,33 +384,55 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rollerctl sim: {error}", file=sys.stderr)
         return 2
     try:
-        fingers = scene.close_on_object(
-            grasp.q_by_name,
-            grasp.object_position_G,
-            grasp.object_orientation_xyzw,
-            effort=args.effort,
-        )
-        drop_m = float(abs(scene.object_state().position_m - grasp.object_position_G).max())
-        if len(fingers) < 2 or drop_m > 0.01:
-            print(
-                f"rollerctl sim: the {args.mode} grasp did not settle (fingers {fingers}, "
-                f"object moved {drop_m * 1e3:.1f} mm)",
-                file=sys.stderr,
+        if args.start == "open":
+            at = grasp.object_position_G if args.object_at is None else np.array(args.object_at)
+            q_open = GraspLifecycle(HandModel()).open_pose(grasp.q, args.mode)
+            scene.place_on_stand(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
+            fingers: tuple[int, ...] = ()
+            drop_m = float(abs(scene.object_state().position_m - at).max())
+            if drop_m > 0.005:
+                print(
+                    f"rollerctl sim: the object did not rest on its stand at {at.tolist()} "
+                    f"(it moved {drop_m * 1e3:.1f} mm)",
+                    file=sys.stderr,
+                )
+                return 1
+        else:
+            fingers = scene.close_on_object(
+                grasp.q_by_name,
+                grasp.object_position_G,
+                grasp.object_orientation_xyzw,
+                effort=args.effort,
             )
-            return 1
+            drop_m = float(abs(scene.object_state().position_m - grasp.object_position_G).max())
+            if len(fingers) < 2 or drop_m > 0.01:
+                print(
+                    f"rollerctl sim: the {args.mode} grasp did not settle (fingers {fingers}, "
+                    f"object moved {drop_m * 1e3:.1f} mm)",
+                    file=sys.stderr,
+                )
+                return 1
         loop = SimLoop(scene, args)
         scene.command_timeout_s = COMMAND_TIMEOUT_S
         scene.grip_effort_max_nm = args.grip_effort_max
         with Node(COMPONENT, config, args.prefix, status_provider=loop.status) as node:
-            log.info(
-                "ready: %s grasp of a %.3f m sphere by fingers %s (settled %.2f mm from "
-                "nominal), speed %g",
-                args.mode,
-                args.radius,
-                ",".join(map(str, fingers)),
-                drop_m * 1e3,
-                args.speed,
-            )
+            if args.start == "open":
+                log.info(
+                    "ready: the hand open, a %.3f m sphere on its stand at %s, speed %g",
+                    args.radius,
+                    np.round(scene.object_state().position_m, 4).tolist(),
+                    args.speed,
+                )
+            else:
+                log.info(
+                    "ready: %s grasp of a %.3f m sphere by fingers %s (settled %.2f mm from "
+                    "nominal), speed %g",
+                    args.mode,
+                    args.radius,
+                    ",".join(map(str, fingers)),
+                    drop_m * 1e3,
+                    args.speed,
+                )
             loop.run(node)
         log.info("stopped after %.2f s of sim time", scene.time_s)
         return 0

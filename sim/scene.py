@@ -107,7 +107,8 @@ DEFAULT_SQUEEZE_EFFORT = 0.3  # [N·m]
 DEFAULT_SQUEEZE_RAD = math.radians(1.5)
 SETTLE_S = 0.6  # [s] sim time to settle the grasp before the sim reports ready
 CONTACT_SEARCH_M = 0.003  # [m] a roller this close to the object is in the grasp
-STAND_RADIUS_M = 0.006  # [m] the stand an object rests on before a grasp (place_on_stand)
+STAND_RADIUS_M = 0.008  # [m] the stand's pins around the object's axis (place_on_stand)
+STAND_PIN_RADIUS_M = 0.0015  # [m]
 COMMAND_TIMEOUT_S = 0.1  # [s] older joint commands are stale: rollers stop, joints hold
 
 
@@ -387,32 +388,38 @@ class Scene:
     ) -> None:
         """The hand at ``q_by_name`` and the object resting free on a stand at its position.
 
-        The stand is a fixed cylinder from the palm up to the object's lowest point (a
-        PyBullet body, so that a released object falls back onto it); the object is dropped
-        from just above it and settles.
+        The stand is three fixed pins from the palm, ``stand_radius_m`` around the object's
+        axis, whose tips touch the object where it rests at ``object_position_G`` (a PyBullet
+        body: a released object falls back onto it; three tips hold a ball where a flat top
+        would let it roll off). The object is dropped from just above it and settles.
         """
         position = np.array([float(v) for v in object_position_G])
-        bottom = position[2] - self.object_half_height_m()
+        half = self.object_half_height_m()
+        tips = position[2] - math.sqrt(max(half**2 - stand_radius_m**2, 0.0))
         if self.stand is not None:
             pybullet.removeBody(self.stand, physicsClientId=self.client)
-        shape = pybullet.createCollisionShape(
-            pybullet.GEOM_CYLINDER,
-            radius=stand_radius_m,
-            height=bottom,
+        angles = [2.0 * math.pi * k / 3.0 for k in range(3)]
+        frames = [(stand_radius_m * math.cos(a), stand_radius_m * math.sin(a), 0.0) for a in angles]
+        shape = pybullet.createCollisionShapeArray(
+            [pybullet.GEOM_CYLINDER] * 3,
+            radii=[STAND_PIN_RADIUS_M] * 3,
+            lengths=[tips] * 3,
+            collisionFramePositions=frames,
             physicsClientId=self.client,
         )
-        visual = pybullet.createVisualShape(
-            pybullet.GEOM_CYLINDER,
-            radius=stand_radius_m,
-            length=bottom,
-            rgbaColor=(0.6, 0.6, 0.6, 1.0),
+        visual = pybullet.createVisualShapeArray(
+            [pybullet.GEOM_CYLINDER] * 3,
+            radii=[STAND_PIN_RADIUS_M] * 3,
+            lengths=[tips] * 3,
+            visualFramePositions=frames,
+            rgbaColors=[(0.6, 0.6, 0.6, 1.0)] * 3,
             physicsClientId=self.client,
         )
         self.stand = pybullet.createMultiBody(
             baseMass=0.0,
             baseCollisionShapeIndex=shape,
             baseVisualShapeIndex=visual,
-            basePosition=(position[0], position[1], 0.5 * bottom),
+            basePosition=(position[0], position[1], 0.5 * tips),
             physicsClientId=self.client,
         )
         self.reset(q_by_name, position + np.array([0.0, 0.0, 5e-4]))

@@ -46,11 +46,13 @@ def assert_rate(achieved: float, commanded: float) -> None:
 class System:
     """Sim and controller started for one test module, plus a client session."""
 
-    def __init__(self, tmp: Path, mode: str = "VVV", radius_m: float | None = None) -> None:
+    def __init__(
+        self, tmp: Path, mode: str = "VVV", radius_m: float | None = None, start: str = "grasp"
+    ) -> None:
         self.port = free_port()
         self.keys = Keys(f"test/it{self.port}")
         self.procs = Processes(
-            self.port, tmp, mode=mode, prefix=self.keys.prefix, radius_m=radius_m
+            self.port, tmp, mode=mode, prefix=self.keys.prefix, radius_m=radius_m, start=start
         )
         self.procs.__enter__()
         self.session = open_session(make_config(connect=[f"tcp/127.0.0.1:{self.port}"]))
@@ -259,6 +261,36 @@ def test_the_ends_of_the_size_range_over_zenoh(tmp_path: Path, radius_m: float) 
             system.drive([-v for v in lin], [-v for v in ang], 1.3)  # come back
         status = system.controller_status()
         assert status is not None and status.state != "fault", status
+    finally:
+        system.close()
+
+
+def test_grasp_twist_release_through_real_processes(tmp_path: Path) -> None:
+    """Hand open, ball on its stand: `rollerctl grasp`, a twist turns it, `rollerctl release`."""
+    import subprocess
+    import sys
+
+    system = System(tmp_path, mode="VVV", start="open")
+    cli = [sys.executable, "-m", "rollerctl.cli"]
+    flags = ["--connect", f"tcp/127.0.0.1:{system.port}", "--prefix", system.keys.prefix]
+    try:
+        rest = system.truth.get()
+        refused = system.drive((0, 0, 0), (0, 0, 0.5), 0.5)  # open: refused, nothing moves
+        assert angular_rate(*refused, refused[1].stamp - refused[0].stamp)[2] == pytest.approx(
+            0.0, abs=0.02
+        )
+        done = subprocess.run([*cli, "grasp", *flags], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert "holding after" in done.stdout
+        first, last = system.drive((0, 0, 0), (0, 0, 0.5), 1.5)
+        assert_rate(angular_rate(first, last, last.stamp - first.stamp)[2], 0.5)
+        done = subprocess.run([*cli, "release", *flags], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        time.sleep(0.5)
+        dropped = 1e3 * abs(system.truth.get().position[2] - rest.position[2])
+        assert dropped < 2.0  # back on its stand
+        status = system.controller_status()
+        assert status is not None and status.counters["refused_not_holding"] > 0
     finally:
         system.close()
 

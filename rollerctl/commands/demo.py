@@ -238,6 +238,7 @@ class Processes:
         prefix: str = "rollerctl/demo",
         record: bool = False,
         radius_m: float | None = None,
+        start: str = "grasp",
     ) -> None:
         """Commands for the sim and controller (and the recorder) on one loopback port.
 
@@ -250,6 +251,8 @@ class Processes:
             prefix: the key prefix of the hand.
             record: also run ``rollerctl record`` into ``out/run.mcap``.
             radius_m: the sphere's radius for sim and controller (default: nominal).
+            start: "grasp" (both start in ``mode``'s grasp) or "open" (the hand open, the
+                ball on its stand: ``rollerctl grasp`` takes it).
         """
         self.port = port
         self.out = out
@@ -259,6 +262,8 @@ class Processes:
         common = ["--mode", mode, "--prefix", prefix]
         if radius_m is not None:
             common += ["--radius", str(radius_m)]
+        if start != "grasp":
+            common += ["--start", start]
         self.commands = {
             "sim": [*py, "sim", "--listen", endpoint, "--speed", str(speed), *common],
             "controller": [

@@ -100,6 +100,11 @@ class GraspLifecycle:
         self.found_pose_G: pin.SE3 | None = None
 
     @property
+    def measured_rad(self) -> np.ndarray | None:
+        """The joint angles of the last update (None before the first)."""
+        return self._last_theta
+
+    @property
     def holding(self) -> bool:
         """Whether the controller has the object (twists and modes accepted)."""
         return self.state == HOLDING

@@ -18,6 +18,7 @@ class Keys:
         self.prefix = prefix
         self.cmd_twist = f"{prefix}/cmd/twist"
         self.cmd_mode = f"{prefix}/cmd/mode"
+        self.cmd_grasp = f"{prefix}/cmd/grasp"
         self.cmd_joints = f"{prefix}/cmd/joints"
         self.state_joints = f"{prefix}/state/joints"
         self.state_object = f"{prefix}/state/object"

@@ -1,0 +1,167 @@
+"""``rollerctl grasp`` / ``release`` / ``open``: take the object, let go of it, open the hand.
+
+Usage::
+
+    rollerctl grasp [--mode VVV] [--radius M] [--wait-timeout 10]
+    rollerctl release [--wait-timeout 10]
+    rollerctl open [--wait-timeout 10]
+        [--connect tcp/127.0.0.1:PORT] [--prefix rollerctl/hand0]
+
+Each publishes ``{p}/cmd/grasp`` (docs/protocol.md, "The grasp") once the controller
+subscribes, then follows the lifecycle in ``{p}/state/grasp`` with a progress line: a close
+ends when the hand holds the object (exit 0) or when the controller refuses it, with why
+(no object met, the hand not open; exit 1); a release or an open ends when the hand is
+open. The controller must run with ``--start open`` for a hand that starts empty.
+
+Exit codes: 0 done, 1 refused, not done in time or nothing answers, 2 invalid arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from rollerctl.configurations import MODES
+from rollerctl.exceptions import UsageError, ValidationError
+from rollerctl.messages import GraspCommand, GraspState
+from rollerctl.transport import (
+    Keys,
+    Latest,
+    MessagePublisher,
+    add_zenoh_arguments,
+    config_from_args,
+    open_session,
+)
+
+__all__ = ["build_parser", "main", "run"]
+
+POLL_S = 0.05  # [s]
+#: What each action waits for in state/grasp's lifecycle.
+DONE = {"close": "holding", "release": "open", "open": "open"}
+COMMAND = {"close": "grasp", "release": "release", "open": "open"}
+
+
+def build_parser(action: str) -> argparse.ArgumentParser:
+    """The argument parser of the command that sends ``action``."""
+    name = COMMAND[action]
+    parser = argparse.ArgumentParser(
+        prog=f"rollerctl {name}",
+        description={
+            "close": "Close the hand on the object and wait until it holds it.",
+            "release": "Let go of the object and wait until the hand is open.",
+            "open": "Open the hand and wait until it is open.",
+        }[action],
+    )
+    if action == "close":
+        parser.add_argument(
+            "--mode", default="VVV", help=f"the configuration to grasp in ({', '.join(MODES)})"
+        )
+        parser.add_argument(
+            "--radius",
+            type=float,
+            default=None,
+            metavar="M",
+            help="the object's radius [m] (must be the controller's --radius)",
+        )
+    parser.add_argument(
+        "--timeout", type=float, default=2.0, metavar="S", help="seconds to wait for a controller"
+    )
+    parser.add_argument(
+        "--wait-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds to wait for the hand to hold (or to be open)",
+    )
+    return add_zenoh_arguments(parser)
+
+
+def _error(name: str, text: str) -> None:
+    print(f"rollerctl {name}: error: {text}", file=sys.stderr)
+
+
+def run(action: str, argv: list[str] | None = None) -> int:
+    """Send ``action`` and follow the lifecycle to its end; the exit code."""
+    name = COMMAND[action]
+    args = build_parser(action).parse_args(argv)
+    try:
+        command = GraspCommand(
+            action=action,
+            configuration=getattr(args, "mode", "VVV"),
+            radius=getattr(args, "radius", None),
+        )
+        keys = Keys(args.prefix)
+        config = config_from_args(args)
+    except (UsageError, ValidationError, ValueError) as error:
+        _error(name, str(error))
+        return 2
+    with open_session(config) as session:
+        grasp = Latest(GraspState, source=keys.state_grasp)
+        subscriber = session.declare_subscriber(keys.state_grasp, grasp)
+        pub = MessagePublisher(session, keys.cmd_grasp)
+        try:
+            if not pub.wait_matching(args.timeout):
+                _error(
+                    name,
+                    f"nothing subscribes to {keys.cmd_grasp} after {args.timeout:g} s: is "
+                    "`rollerctl controller` running (same connection flags and --prefix)?",
+                )
+                return 1
+            return _follow(name, action, pub, command, grasp, args.wait_timeout)
+        finally:
+            subscriber.undeclare()
+
+
+def _follow(
+    name: str,
+    action: str,
+    pub: MessagePublisher,
+    command: GraspCommand,
+    grasp: Latest[GraspState],
+    timeout_s: float,
+) -> int:
+    """Send once, then read state/grasp until the lifecycle is done or refused."""
+    start = time.monotonic()
+    seen = grasp.received
+    pub.put(command)
+    moving = False  # the lifecycle has left the state it was in (closing, releasing)
+    last = ""
+    stale: str | None = None  # the reason the first sample carried (from before the command)
+    while time.monotonic() - start <= timeout_s:
+        msg = grasp.get() if grasp.received > seen else None
+        if msg is not None:
+            stale = msg.reason if stale is None else stale
+            text = f"{name}: {msg.lifecycle}" + (f" ({msg.reason})" if msg.reason else "")
+            if text != last:
+                print(text, file=sys.stderr)
+                last = text
+            moving = moving or msg.lifecycle in ("closing", "releasing")
+            if "refused" in msg.reason and (moving or msg.reason != stale):
+                _error(name, msg.reason)
+                return 1
+            if msg.lifecycle == DONE[action] and (moving or action != "close"):
+                print(f"{name}: {msg.lifecycle} after {time.monotonic() - start:.1f} s")
+                return 0
+        time.sleep(POLL_S)
+    _error(name, f"not {DONE[action]} after {timeout_s:g} s (last state/grasp: {last or 'none'})")
+    return 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``rollerctl grasp``."""
+    return run("close", argv)
+
+
+def main_release(argv: list[str] | None = None) -> int:
+    """Entry point of ``rollerctl release``."""
+    return run("release", argv)
+
+
+def main_open(argv: list[str] | None = None) -> int:
+    """Entry point of ``rollerctl open``."""
+    return run("open", argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
