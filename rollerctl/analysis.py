@@ -11,13 +11,13 @@ twist with a unit e_k component carries.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from dataclasses import dataclass
 
 import numpy as np
 
+from rollerctl.arguments import Parser, output_dir, positive_float
 from rollerctl.configurations import (
     MODES,
     PAPER_TABLE_II,
@@ -300,15 +300,20 @@ def render_table(table: dict[str, dict[str, AxisResult]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``rollerctl analyze dof [--json] [--radius M]``."""
-    parser = argparse.ArgumentParser(prog="rollerctl analyze", description=__doc__.splitlines()[0])
+    parser = Parser(prog="rollerctl analyze", description=__doc__.splitlines()[0])
     parser.add_argument(
         "what",
         choices=["dof", "figures"],
         help="dof: reachable object twists (Table II); figures: render each nominal grasp",
     )
-    parser.add_argument("--out", default="docs/img", help="figures: output folder")
+    parser.add_argument("--out", type=output_dir, default="docs/img", help="figures: output folder")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
-    parser.add_argument("--radius", type=float, default=NOMINAL_SPHERE.radius, help="sphere R [m]")
+    parser.add_argument(
+        "--radius",
+        type=positive_float,
+        default=NOMINAL_SPHERE.radius,
+        help="sphere R [m]",
+    )
     args = parser.parse_args(argv)
     if args.what == "figures":
         for path in render_configurations(args.out, args.radius):

@@ -65,8 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     A :class:`~rollerctl.exceptions.UsageError` that a command lets out (a bad endpoint, an
     unreadable config file) becomes one line on stderr and exit code 2; any other
     :class:`~rollerctl.exceptions.RollerctlError` (an endpoint that cannot be reached, a
-    missing optional dependency) one line and exit code 1, as does a missing module of an
-    extra (:data:`EXTRAS`, naming the extra); Ctrl-C exit code 130.
+    missing optional dependency) one line and exit code 1, as do a missing module of an
+    extra (:data:`EXTRAS`, naming the extra) and a file that cannot be opened or written
+    (its name and why); Ctrl-C exit code 130.
     """
     args = sys.argv[1:] if argv is None else argv
     if not args or args[0] in ("-h", "--help", "help"):
@@ -77,7 +78,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = args[0], args[1:]
     if name not in COMMANDS:
-        print(f"rollerctl: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        print(
+            f"rollerctl: error: unknown command {name!r} (rollerctl --help lists them)",
+            file=sys.stderr,
+        )
         return 2
     try:
         module = importlib.import_module(COMMANDS[name][0])
@@ -90,6 +94,11 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except OSError as error:  # a file the command could not open or write, named
+        if error.filename is None:
+            raise
+        print(f"rollerctl {name}: {error.filename}: {error.strerror}", file=sys.stderr)
+        return 1
     except ModuleNotFoundError as error:
         extra = EXTRAS.get((error.name or "").split(".")[0])
         if extra is None:

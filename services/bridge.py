@@ -26,7 +26,6 @@ Under systemd (``Type=notify``) the loop sends ``READY=1`` once and ``WATCHDOG=1
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import faulthandler
 import logging
@@ -39,6 +38,7 @@ from rollerctl.services.bridge_config import BridgeConfig, ConfigError, load_con
 from rollerctl.services.drivers.base import DeviceFault, Driver, JointReading, JointTarget
 
 from rollerctl.actuation_limits import SlewLimiter, clamp_effort
+from rollerctl.arguments import Parser
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.messages import JointCommand, JointState, Status
 from rollerctl.systemd import SystemdNotifier
@@ -316,7 +316,7 @@ def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rollerctl bridge``."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl bridge",
         description="Hardware bridge: executes cmd/joints on the motors, publishes state/joints.",
     )

@@ -23,7 +23,7 @@ import time
 import numpy as np
 from rollerctl.services.control_loop import MAX_CATCH_UP_S, ControlLoop, LoopStats
 
-from rollerctl.arguments import positive_float
+from rollerctl.arguments import Parser, positive_float
 from rollerctl.configurations import MODES
 from rollerctl.configurations import TWIST_AXES as AXES
 from rollerctl.contact import Sphere
@@ -44,7 +44,7 @@ log = logging.getLogger("rollerctl.controller")
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``rollerctl controller`` argument parser."""
-    p = argparse.ArgumentParser(prog="rollerctl controller", description=__doc__.split("\n")[0])
+    p = Parser(prog="rollerctl controller", description=__doc__.split("\n")[0])
     p.add_argument("--object", choices=["sphere"], default="sphere", help="object held")
     p.add_argument(
         "--radius", type=positive_float, default=NOMINAL_SPHERE.radius, help="sphere R [m]"
@@ -221,8 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
     )
     if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 5000.0):
-        print("rollerctl controller: --rate must be within [1, 5000] Hz", file=sys.stderr)
-        return 2
+        raise UsageError("--rate must be within [1, 5000] Hz")
     config = config_from_args(args)  # a bad endpoint or file: a usage error, before anything
     if token_up(config_from_args(args), Keys(args.prefix).alive(COMPONENT)):
         print(

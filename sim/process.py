@@ -47,9 +47,10 @@ from rollerctl.sim.scene import (
 )
 
 from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
+from rollerctl.arguments import Parser, output_dir
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.configurations import MODES, nominal_grasp
-from rollerctl.exceptions import NoDisplay, RollerctlError, ValidationError
+from rollerctl.exceptions import NoDisplay, RollerctlError, UsageError, ValidationError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 from rollerctl.ratelimit import RateLimitedLog
@@ -73,7 +74,7 @@ MAX_CATCH_UP_STEPS = 200  # [steps] beyond this lag (a 0.2 s stall) the sim give
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``rollerctl sim`` argument parser."""
-    parser = argparse.ArgumentParser(prog="rollerctl sim", description=__doc__.split("\n")[0])
+    parser = Parser(prog="rollerctl sim", description=__doc__.split("\n")[0])
     parser.add_argument("--object", choices=["sphere"], default="sphere", help="object shape")
     parser.add_argument(
         "--radius", type=float, default=NOMINAL_SPHERE.radius, help="sphere radius [m]"
@@ -107,7 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--object-rate", type=float, default=200.0, help="sim/object rate [Hz]")
     parser.add_argument("--gui", action="store_true", help="PyBullet GUI instead of DIRECT")
-    parser.add_argument("--snapshot", type=Path, default=None, metavar="DIR", help="PNG frames")
+    parser.add_argument(
+        "--snapshot", type=output_dir, default=None, metavar="DIR", help="PNG frames"
+    )
     parser.add_argument(
         "--snapshot-period", type=float, default=0.5, help="sim seconds between PNG frames"
     )
@@ -342,28 +345,20 @@ def main(argv: list[str] | None = None) -> int:
     for flag in ("radius", "mass", "speed", "state_rate", "object_rate", "snapshot_period"):
         value = getattr(args, flag)
         if not (math.isfinite(value) and value > 0):
-            print(f"rollerctl sim: --{flag.replace('_', '-')} must be > 0", file=sys.stderr)
-            return 2
+            raise UsageError(f"--{flag.replace('_', '-')} must be a finite number > 0")
     if not (0.0 < args.grip_effort_max <= 4.1):
-        print("rollerctl sim: --grip-effort-max in (0, 4.1] N·m", file=sys.stderr)
-        return 2
+        raise UsageError("--grip-effort-max must be in (0, 4.1] N·m")
     if not (0.0 <= args.effort <= args.grip_effort_max and 0.0 < args.friction <= 5.0):
-        print(
-            "rollerctl sim: --effort in [0, --grip-effort-max] N·m, --friction in (0, 5]",
-            file=sys.stderr,
-        )
-        return 2
+        raise UsageError("--effort must be in [0, --grip-effort-max] N·m, --friction in (0, 5]")
     config = config_from_args(args)  # a bad endpoint or file fails before the grasp settles
     try:
         grasp = nominal_grasp(args.mode, radius=args.radius)
     except RollerctlError as error:
-        print(f"rollerctl sim: no nominal grasp: {error}", file=sys.stderr)
-        return 2
+        raise UsageError(f"no nominal grasp: {error}") from None
     try:
         scene = Scene(ObjectSpec.sphere(args.radius, args.mass, args.friction), gui=args.gui)
     except NoDisplay as error:
-        print(f"rollerctl sim: {error}", file=sys.stderr)
-        return 2
+        raise UsageError(str(error)) from None
     try:
         fingers = scene.close_on_object(
             grasp.q_by_name,

@@ -42,15 +42,16 @@ Objects are built by :data:`OBJECT_BUILDERS` (sphere; box and cylinder plug in t
 from __future__ import annotations
 
 import ctypes
+import importlib
 import math
 import os
 import sys
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
-import pybullet
 
 from rollerctl.actuation_limits import SlewLimiter, clamp_effort
 from rollerctl.exceptions import NoDisplay
@@ -78,18 +79,33 @@ __all__ = [
 
 
 @contextmanager
-def _stdout_to_stderr() -> Iterator[None]:
-    """Send what C code prints on file descriptor 1 to descriptor 2 meanwhile."""
+def _c_output_to(target_fd: int, fds: tuple[int, ...] = (1,)) -> Iterator[None]:
+    """Send what C code prints on the descriptors ``fds`` to ``target_fd`` meanwhile."""
     libc = ctypes.CDLL(None)
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(fd) for fd in fds]
     try:
-        os.dup2(2, 1)
+        for fd in fds:
+            os.dup2(target_fd, fd)
         yield
     finally:
-        libc.fflush(None)  # C stdio buffers the banner when stdout is a pipe
-        os.dup2(saved, 1)
-        os.close(saved)
+        libc.fflush(None)  # C stdio buffers what it prints when the descriptor is a pipe
+        for fd, kept in zip(fds, saved, strict=True):
+            os.dup2(kept, fd)
+            os.close(kept)
+
+
+def _import_pybullet() -> ModuleType:
+    """``import pybullet`` without the build banner it prints on import.
+
+    So a user error that stops ``rollerctl sim`` before any simulation stays one line.
+    """
+    with open(os.devnull, "wb") as devnull, _c_output_to(devnull.fileno(), (1, 2)):
+        return importlib.import_module("pybullet")
+
+
+pybullet = _import_pybullet()
 
 
 GRAVITY_M_S2 = 9.81
@@ -262,7 +278,7 @@ class Scene:
         if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             # PyBullet's GUI would exit the whole process from C ("cannot connect to X server").
             raise NoDisplay("--gui needs a display (DISPLAY is not set): run headless without it")
-        with _stdout_to_stderr():  # PyBullet's build banner is not the program's output
+        with _c_output_to(2):  # what PyBullet prints (GUI: OpenGL details) is not the output
             self.client = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
         c = self.client
         pybullet.setGravity(0.0, 0.0, -GRAVITY_M_S2, physicsClientId=c)

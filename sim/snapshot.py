@@ -18,8 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet
-from rollerctl.sim.scene import ObjectSpec, Scene
+from rollerctl.sim.scene import ObjectSpec, Scene, pybullet  # imported there, without its banner
 
 __all__ = [
     "DEFAULT_CAMERA",

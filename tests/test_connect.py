@@ -162,22 +162,48 @@ def test_zenoh_config_environment_variable_is_honoured(zenoh_hub: ZenohHub, tmp_
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["controller", "--radius", "-0.01"], "--radius: must be a finite number > 0"),
-        (["controller", "--listen", "tcp/" + ".".join(["0"] * 4) + ":1"], "is not loopback"),
+        (["nosuchcommand"], "unknown command 'nosuchcommand'"),
+        (["sim", "--radius", "-0.01"], "--radius must be a finite number > 0"),  # after PyBullet
+        (["sim", "--mode", "XYZ"], "argument --mode: invalid choice: 'XYZ'"),
+        (["sim", "--snapshot", "/etc/passwd/frames"], "/etc/passwd is not a folder"),
         (["sim", "--zenoh-config", "/nonexistent/z.json5"], "zenoh config /nonexistent"),
-        (["monitor", "--zenoh-config", "/nonexistent/z.json5"], "zenoh config /nonexistent"),
-        (["twist", "--connect", "tcp/10.0.0.1:7447"], "is not loopback"),
+        (["controller", "--radius", "-0.01"], "--radius: must be a finite number > 0"),
+        (["controller", "--rate", "1e9"], "--rate must be within [1, 5000] Hz"),
+        (["controller", "--listen", "tcp/" + ".".join(["0"] * 4) + ":1"], "is not loopback"),
         (["bridge", "--config", "/nonexistent/bridge.toml"], "configuration refused"),
+        (["bridge", "--bogus"], "unrecognized arguments: --bogus"),
+        (["twist", "--connect", "tcp/10.0.0.1:7447"], "is not loopback"),
+        (["twist", "--linear", "1", "2"], "--linear: expected 3 arguments"),
+        (["twist", "--angular", "0", "0", "99"], "out_of_range"),
+        (["mode"], "the following arguments are required: MODE"),
+        (["mode", "XYZ"], "unknown_mode"),
+        (["mode", "HHx", "--transition-timeout", "-1"], "--transition-timeout: must be a finite"),
+        (["monitor", "--zenoh-config", "/nonexistent/z.json5"], "zenoh config /nonexistent"),
+        (["monitor", "--rate", "0"], "--rate: must be a finite number > 0"),
+        (["view", "--port", "70000"], "--port must be in [0, 65535]"),
         (["teleop"], "stdin is not a terminal"),
         (["teleop", "--linear", "0"], "--linear: must be a finite number > 0"),
+        (["ros", "--domain-id", "999"], "--domain-id 999"),
+        (["ros", "--ros-router", "tcp/192.0.2.1:7447"], "is not loopback"),
+        (["record"], "the following arguments are required: --out"),
+        (["record", "--out", "/nonexistent/run.mcap"], "no folder /nonexistent"),
+        (["record", "--out", "/tmp"], "/tmp is a folder, not a file"),
+        (["analyze", "nothing"], "argument what: invalid choice: 'nothing'"),
+        (["analyze", "dof", "--radius", "-1"], "--radius: must be a finite number > 0"),
+        (["evaluate", "--motions", "VVV:QQ+"], "motion 'VVV:QQ+'"),
+        (["bench", "--ticks", "0"], "--ticks: must be a whole number > 0"),
+        (["demo", "--speed", "0"], "--speed: must be a finite number > 0"),
+        (["demo", "--out", "/etc/passwd/demo"], "/etc/passwd is not a folder"),
     ],
 )
 def test_user_errors_are_one_line_and_exit_2(argv: list[str], expected: str) -> None:
+    """Every command: a user error is exactly one line on stderr, nothing on stdout, exit 2."""
     result = run(*argv)
     assert result.returncode == 2, result.stderr
-    assert "Traceback" not in result.stderr
-    last = result.stderr.strip().splitlines()[-1]  # after argparse's usage, if any
-    assert expected in last and last.startswith("rollerctl")
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr  # no usage block, no banner, no traceback
+    assert expected in lines[0] and lines[0].startswith("rollerctl"), lines[0]
+    assert result.stdout == ""
 
 
 def test_version_through_python_m() -> None:
@@ -186,8 +212,8 @@ def test_version_through_python_m() -> None:
     assert result.returncode == 0 and result.stdout.strip() == f"rollerctl {__version__}"
 
 
-def test_pybullet_banner_is_not_on_stdout() -> None:
-    """PyBullet's build banner goes to stderr: stdout stays the program's own output."""
+def test_pybullet_banner_is_not_printed() -> None:
+    """PyBullet's build banner goes nowhere: stdout is the program's, stderr its messages."""
     code = (
         "from rollerctl.sim.scene import ObjectSpec, Scene; "
         "Scene(ObjectSpec.sphere(0.03, 0.05, 1.0))"
@@ -197,4 +223,4 @@ def test_pybullet_banner_is_not_on_stdout() -> None:
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout == ""
-    assert "pybullet build time" in result.stderr
+    assert "pybullet" not in result.stderr

@@ -12,7 +12,6 @@ tasks on the same URDF. The loops run on a fake clock, one period per tick.
 
 from __future__ import annotations
 
-import argparse
 import gc
 import json
 import sys
@@ -22,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 
+from rollerctl.arguments import Parser, positive_int
 from rollerctl.configurations import MODES, nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.control import DEFAULT_SETTINGS, Controller, Target
@@ -244,9 +244,14 @@ def render(result: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``rollerctl bench [--json] [--ticks N] [--no-pink]``."""
-    parser = argparse.ArgumentParser(prog="rollerctl bench", description=__doc__.splitlines()[0])
+    parser = Parser(prog="rollerctl bench", description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="machine-readable output")
-    parser.add_argument("--ticks", type=int, default=2400, help="ticks (>= 2000 for the note)")
+    parser.add_argument(
+        "--ticks",
+        type=positive_int,
+        default=2400,
+        help="ticks (>= 2000 for the note)",
+    )
     parser.add_argument("--no-pink", action="store_true", help="skip the pink reference")
     args = parser.parse_args(argv)
     try:

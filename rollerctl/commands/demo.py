@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from rollerctl.arguments import Parser, output_dir, positive_float
 from rollerctl.messages import JointState, ModeCommand, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,
@@ -451,13 +452,15 @@ def write_plots(results: list[Result], snapshots: dict, out: Path) -> list[Path]
 
 def main(argv: list[str] | None = None) -> int:
     """Run the demo; exit 1 if the grasp was lost or the controller faulted."""
-    p = argparse.ArgumentParser(prog="rollerctl demo", description=__doc__.split("\n")[0])
-    p.add_argument("--out", default="demo_out", help="output folder (plots, logs, results)")
+    p = Parser(prog="rollerctl demo", description=__doc__.split("\n")[0])
+    p.add_argument(
+        "--out", type=output_dir, default="demo_out", help="output folder (plots, logs, results)"
+    )
     p.add_argument("--prefix", default="rollerctl/demo", help="key prefix of this demo")
-    p.add_argument("--speed", type=float, default=1.0, help="sim speed (1 = real time)")
-    p.add_argument("--rate", type=float, default=500.0, help="controller rate [Hz]")
-    p.add_argument("--transition-s", type=float, default=2.5, help="time for a mode change [s]")
-    p.add_argument("--startup-timeout", type=float, default=60.0, help="[s]")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="sim speed (1 = real time)")
+    p.add_argument("--rate", type=positive_float, default=500.0, help="controller rate [Hz]")
+    p.add_argument("--transition-s", type=positive_float, default=2.5, help="mode change [s]")
+    p.add_argument("--startup-timeout", type=positive_float, default=60.0, help="[s]")
     p.add_argument(
         "--record",
         action=argparse.BooleanOptionalAction,

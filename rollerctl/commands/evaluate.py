@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+from rollerctl.arguments import Parser, output_dir
 from rollerctl.evaluation import (
     BOUNDS,
     Ball,
@@ -61,7 +62,7 @@ DEFAULT_FRICTIONS = (0.5, 1.0)
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl evaluate",
         description="Run the lockstep matrix: balls × Table II motions and transitions.",
     )
@@ -89,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
-    parser.add_argument("--out", type=Path, metavar="DIR", help="write evaluate.json/.png")
+    parser.add_argument("--out", type=output_dir, metavar="DIR", help="write evaluate.json/.png")
     return parser
 
 

@@ -25,6 +25,7 @@ import logging
 import sys
 import time
 
+from rollerctl.arguments import Parser, positive_float
 from rollerctl.configurations import MODES
 from rollerctl.controller_status import ControllerStatus, parse
 from rollerctl.exceptions import UsageError, ValidationError
@@ -47,7 +48,7 @@ POLL_S = 0.05  # [s] status poll period
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl mode",
         description="Switch the manipulation configuration (Table II; x = finger not used) "
         "and wait until it is in force.",
@@ -55,14 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("mode", metavar="MODE", help=f"one of {', '.join(MODES)}")
     parser.add_argument(
         "--timeout",
-        type=float,
+        type=positive_float,
         default=2.0,
         metavar="S",
         help="seconds to wait for a subscriber (default 2)",
     )
     parser.add_argument(
         "--transition-timeout",
-        type=float,
+        type=positive_float,
         default=15.0,
         metavar="S",
         help="seconds to wait for the configuration to be in force (default 15)",

@@ -28,6 +28,7 @@ from rich.live import Live
 from rich.markup import escape
 from rich.table import Table
 
+from rollerctl.arguments import Parser, positive_float
 from rollerctl.exceptions import UsageError, ValidationError
 from rollerctl.messages import (
     JointCommand,
@@ -220,18 +221,23 @@ def _age(msg: Any, t: float, now: float) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl monitor", description="Live table of joints, object and status."
     )
     parser.add_argument("--once", action="store_true", help="print one snapshot and exit")
     parser.add_argument(
         "--wait",
-        type=float,
+        type=positive_float,
         default=1.5,
         metavar="S",
         help="with --once: seconds to collect before printing (default 1.5)",
     )
-    parser.add_argument("--rate", type=float, default=4.0, help="refresh rate [Hz] (default 4)")
+    parser.add_argument(
+        "--rate",
+        type=positive_float,
+        default=4.0,
+        help="refresh rate [Hz] (default 4)",
+    )
     return add_zenoh_arguments(parser)
 
 

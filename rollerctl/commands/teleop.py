@@ -45,7 +45,7 @@ import tty
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
-from rollerctl.arguments import positive_float
+from rollerctl.arguments import Parser, positive_float
 from rollerctl.configurations import MODES
 from rollerctl.controller_status import parse
 from rollerctl.exceptions import MissingOptionalDependency, UsageError
@@ -215,9 +215,7 @@ def _cbreak(fd: int) -> Iterator[None]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="rollerctl teleop", description="Drive the object from the keyboard."
-    )
+    parser = Parser(prog="rollerctl teleop", description="Drive the object from the keyboard.")
     parser.add_argument(
         "--linear", type=positive_float, default=0.01, help="speed of a T key [m/s] (0.01)"
     )

@@ -25,6 +25,7 @@ import sys
 import threading
 import time
 
+from rollerctl.arguments import Parser, positive_float
 from rollerctl.exceptions import UsageError, ValidationError
 from rollerctl.messages import MAX_ANGULAR_RAD_S, MAX_LINEAR_M_S, Twist
 from rollerctl.transport import (
@@ -45,7 +46,7 @@ CONTROLLER_STALE_S = 0.2  # [s] the controller's default cmd/twist timeout (DESI
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl twist",
         description="Publish a desired object twist (palm frame G) for a duration, then zero.",
     )
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--rate", type=float, default=20.0, help="publish rate [Hz] (default 20)")
     parser.add_argument(
         "--wait",
-        type=float,
+        type=positive_float,
         default=2.0,
         metavar="S",
         help="seconds to wait for the controller to be alive (default 2)",

@@ -36,6 +36,7 @@ import threading
 import time
 from typing import TYPE_CHECKING
 
+from rollerctl.arguments import Parser
 from rollerctl.configurations import MODES
 from rollerctl.exceptions import ValidationError
 from rollerctl.messages import (
@@ -337,7 +338,7 @@ def status_markdown(
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl view",
         description="The hand live in a browser (viser), with a control panel.",
     )

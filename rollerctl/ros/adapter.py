@@ -35,6 +35,7 @@ import msgspec
 import zenoh
 
 from rollerctl import messages as m
+from rollerctl.arguments import Parser
 from rollerctl.exceptions import RollerctlError, ValidationError
 from rollerctl.ros import mapping, types
 from rollerctl.ros import rmw_zenoh as rz
@@ -73,7 +74,7 @@ log = logging.getLogger("rollerctl.ros")
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl ros",
         description="Join a ROS 2 graph (rmw_zenoh conventions) as the hand's node.",
     )

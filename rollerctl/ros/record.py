@@ -35,6 +35,7 @@ import msgspec
 import zenoh
 
 from rollerctl import messages as m
+from rollerctl.arguments import Parser, output_file
 from rollerctl.exceptions import MissingOptionalDependency, ValidationError
 from rollerctl.ros import mapping, types
 from rollerctl.ros import rmw_zenoh as rz
@@ -82,11 +83,11 @@ CHANNEL_CAPACITY = 100_000  # samples queued by Zenoh for the writer (minutes of
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl record",
         description="Record every key of a running system as ROS 2 messages in MCAP.",
     )
-    parser.add_argument("--out", required=True, type=Path, help="MCAP file to write")
+    parser.add_argument("--out", required=True, type=output_file, help="MCAP file to write")
     parser.add_argument(
         "--duration", type=float, default=None, metavar="S", help="seconds (default: until Ctrl-C)"
     )
