@@ -24,7 +24,7 @@ import pytest
 import zenoh
 
 from rollerctl.messages import Twist
-from rollerctl.transport import MessagePublisher, sender_of
+from rollerctl.transport import DEFAULT_ENDPOINT, MessagePublisher, sender_of
 
 ROOT = Path(__file__).resolve().parent.parent
 DEPLOY = ROOT / "deploy"
@@ -55,6 +55,19 @@ def test_default_configs_are_loopback_only(name):
     config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / name))
     endpoints = _get(config, "listen/endpoints") + _get(config, "connect/endpoints")
     assert endpoints and all(e.startswith("tcp/127.0.0.1:") for e in endpoints)
+
+
+@pytest.mark.parametrize("path", ZENOH_CONFIGS, ids=lambda p: p.name)
+def test_shipped_configs_leave_7447_to_the_ros_router(path):
+    """No shipped config takes Zenoh's 7447 (rmw_zenohd's default); the hub is 7457's."""
+    config = zenoh.Config.from_file(str(path))
+    endpoints = []
+    for key in ("listen/endpoints", "connect/endpoints"):
+        value = _get(config, key)  # a list, or per mode ({router: [...], peer: ...}) if unset
+        endpoints += value if isinstance(value, list) else []
+    assert not any(e.rsplit(":", 1)[-1] == "7447" for e in endpoints), endpoints
+    if path.name in ("hub.json5", "hub-lan.json5"):
+        assert DEFAULT_ENDPOINT in _get(config, "listen/endpoints")
 
 
 def test_lan_config_enables_tls_and_default_deny_access_control():
