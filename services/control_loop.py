@@ -40,7 +40,7 @@ from rollerctl.messages import GraspState, JointCommand, JointState, ObjectState
 from rollerctl.params import FINGERS, JOINT_NAMES
 from rollerctl.ratelimit import RateLimitedLog
 
-__all__ = ["MAX_CATCH_UP_S", "ControlLoop", "LoopStats", "TickOutput"]
+__all__ = ["MAX_CATCH_UP_S", "STALE_LOG_INTERVAL_S", "ControlLoop", "LoopStats", "TickOutput"]
 
 #: Longest time [s] a tick integrates (estimate, joint references). Bounded so that the jump
 #: of a proximal reference (≤ 7°/s × 30 ms = 0.2°) stays well inside the 1° preload.
@@ -53,6 +53,9 @@ LIMITED_FRACTION = 0.9
 _JUDGED = np.array([1e-4] * 3 + [1e-3] * 3)
 JUMP_FACTOR = 1.5
 JUMP_SLACK_S = 0.05
+#: At most one "state/joints stale" line (and its "fresh again") per this many seconds [s];
+#: the next line counts the ones left out, and ``waiting_state_ticks`` counts every tick.
+STALE_LOG_INTERVAL_S = 10.0
 
 log = logging.getLogger("rollerctl.controller")
 
@@ -176,6 +179,9 @@ class ControlLoop:
         self.goal = controller.goal
         self.stats = LoopStats(configuration=controller.active)
         self.errors_log = RateLimitedLog(log, 2.0)
+        # a loaded machine stalls the sim for 0.1 s now and then: one line per 10 s, counted
+        self.stale_log = RateLimitedLog(log, STALE_LOG_INTERVAL_S)
+        self._stale_logged = False  # the current staleness was logged (so is its end)
         self._last_step_s: float | None = None
         self._last_good: JointCommand | None = None
         self._last_state: tuple[np.ndarray, float] | None = None  # (positions, receive time)
@@ -229,15 +235,17 @@ class ControlLoop:
             s.waiting_state_ticks += 1
             s.detail = "waiting for state/joints"
             if not self._state_stale and state is not None:
-                log.warning(
-                    "state/joints stale (%.0f ms old): no commands", 1e3 * (now - state_received_s)
-                )
+                self._stale_logged = self.stale_log.warning(
+                    "stale", "state/joints stale (%.0f ms old): no commands",
+                    1e3 * (now - state_received_s),
+                )  # fmt: skip
             self._state_stale = True
             self._last_step_s = None
             self._last_state = None
             return TickOutput(None, None)
         if self._state_stale:
-            log.info("state/joints fresh again")
+            if self._stale_logged:
+                log.info("state/joints fresh again")
             self._state_stale = False
         joints = self._accept(state, state_received_s)
         if joints is None:

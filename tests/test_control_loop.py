@@ -117,6 +117,20 @@ def test_a_stale_state_sends_nothing_and_is_logged_once(setup, caplog):
     assert ctl.calls[-1][0] == PERIOD_S  # after a gap, no catch-up over the gap
 
 
+def test_repeated_stale_states_are_logged_once_per_interval(setup, caplog):
+    """Three stalls in a row (a loaded sim): one warning and one return, every tick counted."""
+    clock, _, loop, theta = setup
+    tick(loop, clock, theta)
+    caplog.set_level(logging.INFO, logger="rollerctl.controller")
+    for _ in range(3):  # within STALE_LOG_INTERVAL_S of each other (real time: microseconds)
+        clock.now_s += PERIOD_S
+        assert loop.tick(state(theta), clock.now_s - 0.5, None, 0.0).command is None
+        assert tick(loop, clock, theta).command is not None
+    assert loop.stats.waiting_state_ticks == 3
+    assert sum("stale" in r.message for r in caplog.records) == 1
+    assert sum("fresh again" in r.message for r in caplog.records) == 1
+
+
 def test_a_mode_change_mid_transition_retargets_the_controller(setup):
     """set_mode during a transition sends the new goal; the active configuration is kept."""
     clock, ctl, loop, theta = setup

@@ -207,8 +207,7 @@ def make_config(
         try:
             config = zenoh.Config.from_file(config_file)
         except zenoh.ZError as error:
-            first_line = str(error).splitlines()[0] if str(error) else type(error).__name__
-            raise ZenohConfigError(f"zenoh config {config_file}: {first_line}") from None
+            raise ZenohConfigError(f"zenoh config {config_file}: {_first_line(error)}") from None
     else:
         config = zenoh.Config()
         config.insert_json5("mode", json.dumps("peer"))
