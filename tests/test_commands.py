@@ -94,6 +94,7 @@ def test_twist_process_streams_then_stops(zenoh_hub: ZenohHub) -> None:
     finally:
         token.undeclare()
     assert result.returncode == 0, result.stderr
+    assert "at 20 Hz for 0.5 s" in result.stderr  # what it is doing, while it does it
     with lock:
         twists = list(received)
     moving = [t for t in twists if any(t.linear) or any(t.angular)]

@@ -129,6 +129,12 @@ def main(argv: list[str] | None = None) -> int:
             if not pub.wait_matching(args.wait):
                 _error(f"a controller is alive but nothing subscribes to {keys.cmd_twist}")
                 return 1
+            until = "until Ctrl-C" if args.duration is None else f"for {args.duration:g} s"
+            print(
+                f"sending linear {args.linear} m/s, angular {args.angular} rad/s to "
+                f"{keys.cmd_twist} at {args.rate:g} Hz {until}",
+                file=sys.stderr,
+            )
             sent = _stream(pub, args, stop)
             for _ in range(STOP_REPEATS):
                 pub.put(Twist.zero())
