@@ -93,7 +93,9 @@ class CommandGate:
                 self._change_owner("", f"its {OWNER_COMPONENT} token went")
 
     def _change_owner(self, sender: str, why: str) -> None:
-        log.warning(
+        first = not self.owner and self.owner_changes == 0  # a normal start: not a warning
+        log.log(
+            logging.INFO if first else logging.WARNING,
             "%s: owner of cmd/joints %s -> %s (%s)",
             self.component,
             self.owner[:8] or "none",

@@ -47,8 +47,11 @@ def test_a_foreign_sender_is_refused_while_the_owner_token_is_up(caplog):
         assert gate.owner == ""
         assert gate.check(_command(), "intruder", 10.1) is None
     assert gate.owner == "intruder" and gate.owner_changes == 2
-    changes = [r.message for r in caplog.records if "owner of cmd/joints" in r.message]
-    assert len(changes) == 3 and "token went" in changes[1]  # owner, released, intruder
+    changes = [
+        (r.levelno, r.message) for r in caplog.records if "owner of cmd/joints" in r.message
+    ]  # the first owner is INFO (a normal start), below the captured level
+    assert [level for level, _ in changes] == [logging.WARNING] * 2  # released, intruder
+    assert "token went" in changes[0][1] and "-> intruder" in changes[1][1]
 
 
 def test_without_a_token_a_silent_owner_can_be_replaced():
