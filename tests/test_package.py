@@ -90,8 +90,10 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path: Path, default_en
     module, urdf = where.stdout.split()
     assert module.startswith(str(venv)) and urdf.startswith(str(venv)) and Path(urdf).is_file()
 
-    no_sim = _run([rollerctl, "sim"], away, env, 60)  # the base install has no PyBullet
-    assert no_sim.returncode == 1 and "pip install 'rollerctl[sim]'" in no_sim.stderr
+    for command, extra in (("sim", "sim"), ("demo", "sim,viz"), ("view", "viz")):
+        missing = _run([rollerctl, command], away, env, 60)  # no PyBullet, matplotlib, viser
+        assert missing.returncode == 1, missing.stderr
+        assert missing.stderr.count("\n") == 1 and f"'rollerctl[{extra}]'" in missing.stderr
     dof = _run([rollerctl, "analyze", "dof"], away, env, 300)
     assert dof.returncode == 0, dof.stderr
     assert "VVV" in dof.stdout and "HHx" in dof.stdout

@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.arguments import Parser, output_dir, positive_float
+from rollerctl.exceptions import MissingOptionalDependency
 from rollerctl.messages import JointState, ModeCommand, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,
@@ -468,6 +469,14 @@ def main(argv: list[str] | None = None) -> int:
         help="record the run to OUT/run.mcap with `rollerctl record` (default: if installed)",
     )
     args = p.parse_args(argv)
+    missing = [
+        name for name in ("pybullet", "matplotlib") if importlib.util.find_spec(name) is None
+    ]
+    if missing:  # before a minute of waiting for a sim that cannot start, or a run without plots
+        raise MissingOptionalDependency(
+            f"the demo needs {' and '.join(missing)}, from the 'sim' and 'viz' extras: "
+            "pip install 'rollerctl[sim,viz]'"
+        )
     out = Path(args.out)
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     print(f"rollerctl demo: {len(SCRIPT)} segments through every configuration of Table II")

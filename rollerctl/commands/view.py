@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 
 from rollerctl.arguments import Parser
 from rollerctl.configurations import MODES
-from rollerctl.exceptions import ValidationError
+from rollerctl.exceptions import MissingOptionalDependency, ValidationError
 from rollerctl.messages import (
     JointState,
     ModeCommand,
@@ -408,8 +408,10 @@ def main(argv: list[str] | None = None) -> int:
         import viser
 
         from rollerctl.viewer import HandScene
-    except ImportError as error:
-        return _error(f"{error}; install the viz extra: pip install 'rollerctl[viz]'")
+    except ImportError as error:  # one line, exit 1, like every missing extra (rollerctl.cli)
+        raise MissingOptionalDependency(
+            f"needs {error.name}, from the 'viz' extra: pip install 'rollerctl[viz]'"
+        ) from None
     from rollerctl.model import HandModel
 
     view = View(args, keys)
