@@ -10,6 +10,7 @@ under a published twist (direction and length predicted from the camera of
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import signal
 import socket
@@ -340,3 +341,19 @@ def test_view_refuses_bad_arguments_in_one_line(
     assert view.main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("rollerctl view: error: ")
+
+
+def test_a_failed_websocket_handshake_is_one_warning_line() -> None:
+    """A connection closed before its handshake: websockets' error and traceback -> a warning."""
+    try:
+        raise EOFError("connection closed while reading HTTP request line")
+    except EOFError:
+        record = logging.getLogger("websockets.server").makeRecord(
+            "websockets.server", logging.ERROR, __file__, 1, "opening handshake failed", (),
+            sys.exc_info(),
+        )  # fmt: skip
+    assert view._handshake_in_one_line(record)
+    assert record.levelno == logging.WARNING and record.exc_info is None
+    assert logging.Formatter().format(record) == (
+        "opening handshake failed: connection closed while reading HTTP request line"
+    )

@@ -390,6 +390,15 @@ def _error(text: str) -> int:
     return 2
 
 
+def _handshake_in_one_line(record: logging.LogRecord) -> bool:
+    """Log filter: a failed websocket handshake as one warning line, without its traceback."""
+    if record.getMessage() == "opening handshake failed" and record.exc_info:
+        record.msg = f"opening handshake failed: {record.exc_info[1]}"
+        record.args, record.exc_info, record.exc_text = (), None, None
+        record.levelno, record.levelname = logging.WARNING, "WARNING"
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rollerctl view``."""
     args = build_parser().parse_args(argv)
@@ -398,6 +407,9 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
     )
     logging.getLogger("websockets").setLevel(logging.WARNING)
+    # A browser that opens a connection and closes it before the handshake (a preconnect)
+    # is logged by websockets as an error with a 20-line traceback: one line instead.
+    logging.getLogger("websockets.server").addFilter(_handshake_in_one_line)
     try:
         _check(args)
         config = config_from_args(args)
