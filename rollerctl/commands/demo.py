@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from rollerctl.arguments import Parser, output_dir, positive_float
+from rollerctl.exceptions import MissingOptionalDependency
 from rollerctl.messages import JointState, ModeCommand, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,
@@ -471,13 +473,15 @@ def write_plots(results: list[Result], snapshots: dict, out: Path) -> list[Path]
 
 def main(argv: list[str] | None = None) -> int:
     """Run the demo; exit 1 if the grasp was lost or the controller faulted."""
-    p = argparse.ArgumentParser(prog="rollerctl demo", description=__doc__.split("\n")[0])
-    p.add_argument("--out", default="demo_out", help="output folder (plots, logs, results)")
+    p = Parser(prog="rollerctl demo", description=__doc__.split("\n")[0])
+    p.add_argument(
+        "--out", type=output_dir, default="demo_out", help="output folder (plots, logs, results)"
+    )
     p.add_argument("--prefix", default="rollerctl/demo", help="key prefix of this demo")
-    p.add_argument("--speed", type=float, default=1.0, help="sim speed (1 = real time)")
-    p.add_argument("--rate", type=float, default=500.0, help="controller rate [Hz]")
-    p.add_argument("--transition-s", type=float, default=2.5, help="time for a mode change [s]")
-    p.add_argument("--startup-timeout", type=float, default=60.0, help="[s]")
+    p.add_argument("--speed", type=positive_float, default=1.0, help="sim speed (1 = real time)")
+    p.add_argument("--rate", type=positive_float, default=500.0, help="controller rate [Hz]")
+    p.add_argument("--transition-s", type=positive_float, default=2.5, help="mode change [s]")
+    p.add_argument("--startup-timeout", type=positive_float, default=60.0, help="[s]")
     p.add_argument(
         "--record",
         action=argparse.BooleanOptionalAction,
@@ -485,6 +489,14 @@ def main(argv: list[str] | None = None) -> int:
         help="record the run to OUT/run.mcap with `rollerctl record` (default: if installed)",
     )
     args = p.parse_args(argv)
+    missing = [
+        name for name in ("pybullet", "matplotlib") if importlib.util.find_spec(name) is None
+    ]
+    if missing:  # before a minute of waiting for a sim that cannot start, or a run without plots
+        raise MissingOptionalDependency(
+            f"the demo needs {' and '.join(missing)}, from the 'sim' and 'viz' extras: "
+            "pip install 'rollerctl[sim,viz]'"
+        )
     out = Path(args.out)
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
     print(f"rollerctl demo: {len(SCRIPT)} segments through every configuration of Table II")

@@ -22,6 +22,7 @@ import argparse
 import sys
 import time
 
+from rollerctl.arguments import Parser, positive_float
 from rollerctl.configurations import MODES
 from rollerctl.exceptions import UsageError, ValidationError
 from rollerctl.messages import GraspCommand, GraspState
@@ -45,7 +46,7 @@ COMMAND = {"close": "grasp", "release": "release", "open": "open"}
 def build_parser(action: str) -> argparse.ArgumentParser:
     """The argument parser of the command that sends ``action``."""
     name = COMMAND[action]
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog=f"rollerctl {name}",
         description={
             "close": "Close the hand on the object and wait until it holds it.",
@@ -55,21 +56,25 @@ def build_parser(action: str) -> argparse.ArgumentParser:
     )
     if action == "close":
         parser.add_argument(
-            "--mode", default="VVV", help=f"the configuration to grasp in ({', '.join(MODES)})"
+            "--mode", choices=MODES, default="VVV", help="the configuration to grasp in"
         )
         parser.add_argument(
             "--radius",
-            type=float,
+            type=positive_float,
             default=None,
             metavar="M",
             help="the object's radius [m] (must be the controller's --radius)",
         )
     parser.add_argument(
-        "--timeout", type=float, default=2.0, metavar="S", help="seconds to wait for a controller"
+        "--timeout",
+        type=positive_float,
+        default=2.0,
+        metavar="S",
+        help="seconds to wait for a controller",
     )
     parser.add_argument(
         "--wait-timeout",
-        type=float,
+        type=positive_float,
         default=10.0,
         metavar="S",
         help="seconds to wait for the hand to hold (or to be open)",

@@ -36,8 +36,9 @@ import threading
 import time
 from typing import TYPE_CHECKING
 
+from rollerctl.arguments import Parser
 from rollerctl.configurations import MODES
-from rollerctl.exceptions import ValidationError
+from rollerctl.exceptions import MissingOptionalDependency, ValidationError
 from rollerctl.messages import (
     JointState,
     ModeCommand,
@@ -337,7 +338,7 @@ def status_markdown(
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rollerctl view",
         description="The hand live in a browser (viser), with a control panel.",
     )
@@ -389,6 +390,15 @@ def _error(text: str) -> int:
     return 2
 
 
+def _handshake_in_one_line(record: logging.LogRecord) -> bool:
+    """Log filter: a failed websocket handshake as one warning line, without its traceback."""
+    if record.getMessage() == "opening handshake failed" and record.exc_info:
+        record.msg = f"opening handshake failed: {record.exc_info[1]}"
+        record.args, record.exc_info, record.exc_text = (), None, None
+        record.levelno, record.levelname = logging.WARNING, "WARNING"
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``rollerctl view``."""
     args = build_parser().parse_args(argv)
@@ -397,6 +407,9 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(name)s %(levelname)s %(message)s",
     )
     logging.getLogger("websockets").setLevel(logging.WARNING)
+    # A browser that opens a connection and closes it before the handshake (a preconnect)
+    # is logged by websockets as an error with a 20-line traceback: one line instead.
+    logging.getLogger("websockets.server").addFilter(_handshake_in_one_line)
     try:
         _check(args)
         config = config_from_args(args)
@@ -407,8 +420,10 @@ def main(argv: list[str] | None = None) -> int:
         import viser
 
         from rollerctl.viewer import HandScene
-    except ImportError as error:
-        return _error(f"{error}; install the viz extra: pip install 'rollerctl[viz]'")
+    except ImportError as error:  # one line, exit 1, like every missing extra (rollerctl.cli)
+        raise MissingOptionalDependency(
+            f"needs {error.name}, from the 'viz' extra: pip install 'rollerctl[viz]'"
+        ) from None
     from rollerctl.model import HandModel
 
     view = View(args, keys)
