@@ -234,6 +234,8 @@ class ControlLoop:
         if mode != self.goal:
             self.goal = mode
             self.stats.mode_changes += 1
+            # Not "100 %" of a transition that has not started (the next tick says how far).
+            self.stats.transition_progress = 0.0
             log.info("configuration goal -> %s", mode)
         return True
 

@@ -134,7 +134,10 @@ def test_repeated_stale_states_are_logged_once_per_interval(setup, caplog):
 def test_a_mode_change_mid_transition_retargets_the_controller(setup):
     """set_mode during a transition sends the new goal; the active configuration is kept."""
     clock, ctl, loop, theta = setup
+    tick(loop, clock, theta)
+    assert loop.stats.transition_progress == 1.0  # settled in VVV
     loop.set_mode("HHx")
+    assert loop.stats.transition_progress == 0.0  # not "100 %" before the transition starts
     tick(loop, clock, theta)
     assert ctl.goal == "HHx" and ctl.active == "VVV"
     loop.set_mode("HHH")  # its pivots are 90° away too: still a transition
