@@ -336,7 +336,7 @@ class ControlLoop:
         self._last_step_s = now
         ctl = self.controller
         if not self.lifecycle.holding:
-            return self._lifecycle_tick(joints.position_rad, twist_G, elapsed)
+            return self._lifecycle_tick(joints, twist_G, elapsed)
         try:
             if measured is not None:
                 ctl.correct(
@@ -383,12 +383,12 @@ class ControlLoop:
         return TickOutput(cmd, diag, measured is not None, ctl.orientation_known)
 
     def _lifecycle_tick(
-        self, theta: np.ndarray, twist_G: np.ndarray, elapsed_s: float
+        self, joints: MeasuredJoints, twist_G: np.ndarray, elapsed_s: float
     ) -> TickOutput:
         """Open, closing or releasing: the lifecycle commands the joints; twists are refused."""
         life, s = self.lifecycle, self.stats
         before = life.state
-        life.update(theta, elapsed_s)
+        life.update(joints.position_rad, joints.velocity_rad_s, elapsed_s)
         if life.state != before:
             log.info("grasp %s -> %s%s", before, life.state, f": {life.reason}" * bool(life.reason))
         s.lifecycle = life.state

@@ -123,8 +123,11 @@ DEFAULT_SQUEEZE_EFFORT = 0.3  # [N·m]
 DEFAULT_SQUEEZE_RAD = math.radians(1.5)
 SETTLE_S = 0.6  # [s] sim time to settle the grasp before the sim reports ready
 CONTACT_SEARCH_M = 0.003  # [m] a roller this close to the object is in the grasp
-STAND_RADIUS_M = 0.008  # [m] the stand's pins around the object's axis (place_on_stand)
+STAND_RADIUS_M = 0.015  # [m] the stand's pins around the object's axis (place_on_stand)
 STAND_PIN_RADIUS_M = 0.0015  # [m]
+STAND_HELD_S = 0.3  # [s] two rollers pressing this long: the object is held, the stand steps back
+STAND_DROP_M = 0.01  # [m] how far: clear of the demo's motions (Fig. 5's −Δz needs 8 mm)
+STAND_SPEED_M_S = 0.05  # [m/s]
 COMMAND_TIMEOUT_S = 0.1  # [s] older joint commands are stale: rollers stop, joints hold
 
 
@@ -404,16 +407,34 @@ class Scene:
     ) -> None:
         """The hand at ``q_by_name`` and the object resting free on a stand at its position.
 
-        The stand is three fixed pins from the palm, ``stand_radius_m`` around the object's
-        axis, whose tips touch the object where it rests at ``object_position_G`` (a PyBullet
-        body: a released object falls back onto it; three tips hold a ball where a flat top
-        would let it roll off). The object is dropped from just above it and settles.
+        :meth:`add_stand` under it; the object is dropped from just above it and settles.
+        While the hand holds the object the stand steps back ``STAND_DROP_M`` (an arm lifting
+        the hand off it), out of the way of the manipulation; it comes back under the object
+        when the hand lets go (:meth:`_stand_step`).
+        """
+        position = np.array([float(v) for v in object_position_G])
+        self.add_stand(position, stand_radius_m)
+        self.reset(q_by_name, position + np.array([0.0, 0.0, 5e-4]))
+        self.fingers_in_grasp = ()
+        self.step(max(1, round(SETTLE_S / self.timestep_s)))
+
+    def add_stand(
+        self,
+        object_position_G: Iterable[float],
+        stand_radius_m: float = STAND_RADIUS_M,
+        lowered_m: float = 0.0,
+    ) -> None:
+        """A stand for the object resting at ``object_position_G`` (``lowered_m`` below it).
+
+        Three fixed pins from the palm, ``stand_radius_m`` around the object's axis, whose
+        tips touch the object there (a PyBullet body: a released object falls back onto it;
+        three tips hold a ball where a flat top would let it roll off).
         """
         position = np.array([float(v) for v in object_position_G])
         half = self.object_half_height_m()
-        tips = position[2] - math.sqrt(max(half**2 - stand_radius_m**2, 0.0))
-        if self.stand is not None:
-            pybullet.removeBody(self.stand, physicsClientId=self.client)
+        edge = stand_radius_m - STAND_PIN_RADIUS_M  # the ball rests on the tips' inner edges
+        tips = position[2] - math.sqrt(max(half**2 - edge**2, 0.0))
+        self.remove_stand()
         angles = [2.0 * math.pi * k / 3.0 for k in range(3)]
         frames = [(stand_radius_m * math.cos(a), stand_radius_m * math.sin(a), 0.0) for a in angles]
         shape = pybullet.createCollisionShapeArray(
@@ -431,16 +452,22 @@ class Scene:
             rgbaColors=[(0.6, 0.6, 0.6, 1.0)] * 3,
             physicsClientId=self.client,
         )
+        self._stand_base = (position[0], position[1], 0.5 * tips)
+        self._stand_held_s = 0.0
+        self._stand_lowered_m = lowered_m
         self.stand = pybullet.createMultiBody(
             baseMass=0.0,
             baseCollisionShapeIndex=shape,
             baseVisualShapeIndex=visual,
-            basePosition=(position[0], position[1], 0.5 * tips),
+            basePosition=(position[0], position[1], 0.5 * tips - lowered_m),
             physicsClientId=self.client,
         )
-        self.reset(q_by_name, position + np.array([0.0, 0.0, 5e-4]))
-        self.fingers_in_grasp = ()
-        self.step(max(1, round(SETTLE_S / self.timestep_s)))
+
+    def remove_stand(self) -> None:
+        """No stand (idempotent)."""
+        if self.stand is not None:
+            pybullet.removeBody(self.stand, physicsClientId=self.client)
+            self.stand = None
 
     def object_half_height_m(self) -> float:
         """Half the object's vertical extent [m] (its radius for a sphere)."""
@@ -599,7 +626,36 @@ class Scene:
                 self._position.update(self.slew.target_rad)
                 self._apply()
             pybullet.stepSimulation(physicsClientId=self.client)
+            if self.stand is not None:
+                self._stand_step()
         self.time_s += n * self.timestep_s
+
+    def _stand_step(self) -> None:
+        """The stand steps back while the hand holds the object, and returns once it lets go.
+
+        Held: at least two rollers press on the object for ``STAND_HELD_S`` (an arm lifting
+        the hand off the stand): the stand moves down at ``STAND_SPEED_M_S`` to
+        ``STAND_DROP_M`` below, out of the way of the manipulation. Let go (fewer than two
+        rollers pressing): it comes back up under the object (the arm setting it down).
+        """
+        pressing = {f.finger for f in self.contacts() if f.normal_force_n > 0.05}
+        held = len(pressing) >= 2
+        self._stand_held_s = self._stand_held_s + self.timestep_s if held else 0.0
+        if self._stand_held_s >= STAND_HELD_S:
+            goal = STAND_DROP_M
+        elif not held:
+            goal = 0.0
+        else:
+            return
+        step = STAND_SPEED_M_S * self.timestep_s
+        lowered = min(max(goal, self._stand_lowered_m - step), self._stand_lowered_m + step)
+        if lowered == self._stand_lowered_m:
+            return
+        self._stand_lowered_m = lowered
+        x, y, z = self._stand_base
+        pybullet.resetBasePositionAndOrientation(
+            self.stand, (x, y, z - lowered), (0, 0, 0, 1), physicsClientId=self.client
+        )
 
     def joint_state(self) -> JointSample:
         """Positions, velocities and applied motor efforts in :data:`JOINT_NAMES` order."""

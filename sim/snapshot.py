@@ -122,6 +122,7 @@ def render_png(
     height: int = 480,
     camera: Camera = DEFAULT_CAMERA,
     obj: ObjectSpec | None = None,
+    stand: tuple[Iterable[float], float] | None = None,
 ) -> Path:
     """Render the hand at joint angles ``q_by_name`` [rad] to a PNG file.
 
@@ -134,6 +135,8 @@ def render_png(
         height: Image height [px].
         camera: The camera.
         obj: The object (default: the nominal sphere).
+        stand: ``(where the object rested on it [m], how far it stepped back [m])`` of the
+            stand (:meth:`Scene.add_stand`), or None for none.
 
     Returns:
         The written path.
@@ -146,5 +149,9 @@ def render_png(
         position, orientation = (0.0, 0.0, -10.0), (0.0, 0.0, 0.0, 1.0)
     else:
         position, orientation = object_pose
+    if stand is None:
+        scene.remove_stand()
+    else:
+        scene.add_stand(stand[0], lowered_m=stand[1])
     scene.reset(q_by_name, position, orientation)
     return write_png(path, _image(scene.client, width, height, camera))

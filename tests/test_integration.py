@@ -287,8 +287,8 @@ def test_grasp_twist_release_through_real_processes(tmp_path: Path) -> None:
         done = subprocess.run([*cli, "release", *flags], capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, done.stderr
         time.sleep(0.5)
-        dropped = 1e3 * abs(system.truth.get().position[2] - rest.position[2])
-        assert dropped < 2.0  # back on its stand
+        dropped = rest.position[2] - system.truth.get().position[2]
+        assert dropped == pytest.approx(0.0, abs=2e-3)  # back on its stand
         status = system.controller_status()
         assert status is not None and status.counters["refused_not_holding"] > 0
     finally:

@@ -88,5 +88,30 @@ def test_release_leaves_the_ball_on_its_stand():
     assert life.state == "open"
     loop.run(np.zeros(6), 0.5)
     rest = loop.scene.object_state().position_m
-    assert rest[2] == pytest.approx(CENTRE[2], abs=2e-3)  # on the stand, not on the palm
+    # on the stand (it stepped back while the hand held the ball, and came back); not on
+    # the palm 60 mm below
+    assert rest[2] == pytest.approx(CENTRE[2], abs=2e-3)
     assert np.linalg.norm(rest[:2] - CENTRE[:2]) < 6e-3  # within the stand's radius
+
+
+def test_fingers_stopped_short_of_any_ball_of_this_size_are_refused(model):
+    """Every finger stopped at −10° (a stand, a ball too small): no fit, a refusal, not holding.
+
+    Pure: the measured angles stand still 1.5° behind targets that keep closing.
+    """
+    from rollerctl.contact import Sphere
+    from rollerctl.control.lifecycle import GraspLifecycle
+    from rollerctl.model import PROXIMAL_IDX
+
+    grasp = nominal_grasp("VVV", 0.03, model)
+    life = GraspLifecycle(model, state="open")
+    theta = life.open_pose(grasp.q, "VVV")
+    life.update(theta, np.zeros(9), 0.002)
+    life.close(theta, "VVV", Sphere(0.03))
+    theta[PROXIMAL_IDX] = np.radians(-10.0)  # where something stops them
+    for _ in range(2000):
+        life.update(theta, np.zeros(9), 0.002)
+        if life.state != "closing":
+            break
+    assert life.state == "releasing" and life.found_pose_G is None
+    assert "mm from the object the others touch" in life.reason, life.reason

@@ -30,9 +30,18 @@ import pinocchio as pin
 
 from rollerctl.arguments import Parser, output_dir, positive_float
 from rollerctl.exceptions import MissingOptionalDependency
-from rollerctl.messages import JointState, ModeCommand, ObjectState, Status, Twist
+from rollerctl.messages import (
+    GraspCommand,
+    GraspState,
+    JointState,
+    ModeCommand,
+    ObjectState,
+    Status,
+    Twist,
+)
 from rollerctl.transport import (
     Keys,
+    Latest,
     MessagePublisher,
     NotAliveError,
     make_config,
@@ -317,7 +326,10 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
     keys = Keys(args.prefix)
     extra = ["--rate", str(args.rate)]
     snapshots: dict[str, tuple[dict[str, float], ObjectState]] = {}
-    with Processes(port, out, args.speed, extra, prefix=args.prefix, record=args.record) as procs:
+    lifecycle: dict[str, str] = {}
+    with Processes(
+        port, out, args.speed, extra, prefix=args.prefix, record=args.record, start="open"
+    ) as procs:
         config = make_config(connect=[f"tcp/127.0.0.1:{port}"])
         with open_session(config) as session:
             _progress(f"sim and controller starting on tcp/127.0.0.1:{port} ...")
@@ -335,8 +347,21 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
             mode_pub.wait_matching(5.0)
             if truth.wait(10.0) is None:
                 raise SystemExit("demo: no sim/object from the sim")
-            time.sleep(1.0)  # let the controller take over the settled grasp
+            grasp = Latest(GraspState, source=keys.state_grasp)
+            _s5 = session.declare_subscriber(keys.state_grasp, grasp)
+            grasp_pub = MessagePublisher(session, keys.cmd_grasp)
+            grasp_pub.wait_matching(5.0)
+            time.sleep(0.5)
+            stand_G = np.array(truth.get().position)
+            _capture(snapshots, "open", joints.get(), truth.get(), (stand_G, 0.0))
+            _progress("grasp: the hand closes on the ball on its stand ...")
+            lifecycle["grasp"] = _lifecycle(grasp_pub, grasp, "close", "holding")
+            _progress(lifecycle["grasp"])
+            if not lifecycle["grasp"].startswith("holding"):
+                raise SystemExit(f"demo: the hand did not take the ball: {lifecycle['grasp']}")
+            time.sleep(0.5)  # the controller settles on the found grasp
             start_G = np.array(truth.get().position)
+            taken = estimate.wait(5.0)
             results: list[Result] = []
             mode = "VVV"
             for n, seg in enumerate(SCRIPT, 1):
@@ -355,7 +380,68 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
                 _hold(twist_pub, 0.3)
             _capture(snapshots, mode, joints.get(), truth.get())
             last_status = status.get()
-    return results, {"snapshots": snapshots, "status": last_status}
+            if mode != "VVV":  # the ball back over its stand before it is let go
+                _progress(f"configuration {mode} -> VVV")
+                mode_pub.put(ModeCommand(mode="VVV"))
+                _hold(twist_pub, args.transition_s)
+            _hold(twist_pub, 0.5)
+            if taken is not None:  # back over the stand along VVV's T_Y, on the estimate
+                _return_along_y(twist_pub, estimate, taken.position[1])
+            held_G = np.array(truth.get().position) - stand_G
+            _progress(
+                f"release: the hand lets go of the ball, {1e3 * np.linalg.norm(held_G[:2]):.1f} mm "
+                f"beside and {1e3 * held_G[2]:+.1f} mm above where it was taken ..."
+            )
+            released = _lifecycle(grasp_pub, grasp, "release", "open")
+            time.sleep(0.5)
+            rest = np.array(truth.get().position)
+            on_stand = np.linalg.norm(rest - stand_G) < 0.005
+            lifecycle["release"] = (
+                f"{released}; the ball {'on its stand' if on_stand else 'NOT on its stand'}, "
+                f"{1e3 * np.linalg.norm(rest - stand_G):.1f} mm from where it was taken"
+            )
+            _progress(lifecycle["release"])
+            _capture(snapshots, "released", joints.get(), truth.get(), (stand_G, 0.0))
+    return results, {"snapshots": snapshots, "status": last_status, "lifecycle": lifecycle}
+
+
+def _return_along_y(
+    pub: MessagePublisher, estimate, y_m: float, speed_m_s: float = 0.005, timeout_s: float = 4.0
+) -> None:
+    """VVV T_Y until the estimated centre is back at ``y_m`` (within 0.3 mm), then rest."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        est = estimate.get()
+        if est is None or abs(est.position[1] - y_m) < 3e-4:
+            break
+        step = -speed_m_s if est.position[1] > y_m else speed_m_s
+        pub.put(Twist(linear=[0.0, step, 0.0], angular=[0.0, 0.0, 0.0]))
+        time.sleep(0.02)
+    _hold(pub, 0.3)
+
+
+def _lifecycle(
+    pub: MessagePublisher,
+    grasp: Latest[GraspState],
+    action: str,
+    done: str,
+    timeout_s: float = 10.0,
+) -> str:
+    """Send ``cmd/grasp`` ``action`` and wait for ``state/grasp``'s lifecycle ``done``."""
+    seen = grasp.received
+    start = time.monotonic()
+    pub.put(GraspCommand(action=action))
+    moved = False
+    while time.monotonic() - start < timeout_s:
+        msg = grasp.get() if grasp.received > seen else None
+        if msg is not None:
+            moved = moved or msg.lifecycle != done
+            if msg.lifecycle == done and moved:
+                return f"{done} after {time.monotonic() - start:.1f} s"
+            if "refused" in msg.reason and moved:
+                return f"refused: {msg.reason}"
+        time.sleep(0.02)
+    return f"not {done} after {timeout_s:g} s"
 
 
 def _hold(pub: MessagePublisher, duration_s: float) -> None:
@@ -401,9 +487,12 @@ def _drive(
     return samples, f"{worst.state}: {worst.detail}"
 
 
-def _capture(snapshots, mode, joints: JointState | None, obj: ObjectState | None) -> None:
+def _capture(
+    snapshots, mode, joints: JointState | None, obj: ObjectState | None, stand=None
+) -> None:
+    """The picture of ``mode``: joints, object and (None, or where and how low) the stand."""
     if joints is not None and obj is not None:
-        snapshots[mode] = (dict(zip(joints.name, joints.position, strict=True)), obj)
+        snapshots[mode] = (dict(zip(joints.name, joints.position, strict=True)), obj, stand)
 
 
 def render_table(results: list[Result]) -> str:
@@ -455,10 +544,12 @@ def write_plots(results: list[Result], snapshots: dict, out: Path) -> list[Path]
     plt.close(fig)
     written.append(path)
     if snapshots:
-        fig, axes = plt.subplots(2, 3, figsize=(12, 6.4), squeeze=False)
-        for ax, (mode, (q, obj)) in zip(axes.ravel(), snapshots.items(), strict=False):
+        rows = (len(snapshots) + 3) // 4
+        fig, axes = plt.subplots(rows, 4, figsize=(16, 3.2 * rows), squeeze=False)
+        for ax, (mode, (q, obj, stand)) in zip(axes.ravel(), snapshots.items(), strict=False):
             img = out / f"hand_{mode}.png"
-            render_png(q, (obj.position, obj.orientation), img, width=400, height=300)
+            pose = (obj.position, obj.orientation)
+            render_png(q, pose, img, width=400, height=300, stand=stand)
             ax.imshow(mpimg.imread(img))
             ax.set_title(mode)
         for ax in axes.ravel():
@@ -528,13 +619,18 @@ def main(argv: list[str] | None = None) -> int:
         (out / "fig5.json").write_text(json.dumps(fig5, indent=1))
     if args.record:
         print(f"wrote {out / 'run.mcap'} (every key as ROS 2 messages; docs/ros2.md)")
+    for step, outcome in extra["lifecycle"].items():
+        print(f"{step}: {outcome}")
     lost = [r.label for r in results if not r.held]
     faults = [f"{r.label} ({r.controller})" for r in results if r.controller.startswith("fault")]
     if faults:
         print(f"controller FAULT during: {'; '.join(faults)}")
     if lost:
         print(f"grasp LOST during: {', '.join(lost)}")
-    if lost or faults:
+    dropped = "NOT on its stand" in extra["lifecycle"].get("release", "")
+    if dropped:
+        print("the released ball is NOT on its stand")
+    if lost or faults or dropped:
         return 1
     print("grasp held through every segment")
     return 0

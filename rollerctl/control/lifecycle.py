@@ -58,7 +58,8 @@ class LifecycleSettings:
     contact_lag_rad: float = math.radians(1.5)  # a proximal this far behind its target ...
     stall_rate_rad_s: float = math.radians(2.0)  # ... and slower than this: blocked
     preload_rad: float = math.radians(1.0)  # a blocked finger's target ahead of its angle
-    contact_time_s: float = 0.05  # ... for this long: on the object
+    contact_time_s: float = 0.1  # ... for this long: on the object
+    found_gap_m: float = 2e-3  # a finger farther than this from the found object: refused
     settle_s: float = 0.2  # every finger on the object this long before holding
     open_tolerance_rad: float = math.radians(1.0)  # the open pose reached within this
 
@@ -155,14 +156,17 @@ class GraspLifecycle:
         j = PROXIMAL_IDX[finger - 1]
         return 1.0 if grasp_q[j] >= self.settings.open_proximal_rad else -1.0
 
-    def update(self, theta: np.ndarray, elapsed_s: float) -> None:
-        """Advance closing or releasing by ``elapsed_s`` for the measured angles ``theta``."""
+    def update(self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float) -> None:
+        """Advance closing or releasing by ``elapsed_s`` for the measured angles and rates.
+
+        A finger's stop is read from its measured rate, not from successive angles: a state
+        read on two ticks (a late sample) would look like a stopped finger.
+        """
         if self._targets is None:  # open from the start: held where the joints are
             self._targets = np.array(theta, dtype=float)
-        last, self._last_theta = self._last_theta, np.array(theta, dtype=float)
-        rate = np.zeros_like(theta) if last is None else (theta - last) / elapsed_s
+        self._last_theta = np.array(theta, dtype=float)
         if self.state == CLOSING:
-            self._close_step(theta, rate, elapsed_s)
+            self._close_step(theta, np.asarray(theta_dot, dtype=float), elapsed_s)
         elif self.state == RELEASING:
             self._open_step(theta, elapsed_s)
 
@@ -203,6 +207,7 @@ class GraspLifecycle:
 
     def _found(self, theta: np.ndarray) -> None:
         """Every used finger on the object: its centre from the contact angles; holding."""
+        s = self.settings
         guess = nominal_grasp(self.configuration, self._radius(), self.model)
         start = pin.SE3(np.eye(3), guess.object_position_G.copy())
         pose, _ = fit_centre_to_contacts(
@@ -216,6 +221,15 @@ class GraspLifecycle:
             self.model.params.roller_length,
             self._fingers,
         ).gap_m
+        far = [i for i, g in zip(self._fingers, gaps, strict=True) if abs(g) > s.found_gap_m]
+        if far:  # stopped by something other than the object the fingers should meet
+            worst = float(np.abs(gaps).max())
+            self._refuse(
+                theta,
+                f"finger {far[0]} stopped {1e3 * worst:.1f} mm from the object the others "
+                "touch (something else blocks it, or no object of this size)",
+            )
+            return
         self.found_pose_G = pose
         self.state = HOLDING
         self.reason = (
