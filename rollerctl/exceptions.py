@@ -8,9 +8,12 @@ __all__ = [
     "NoContactSolution",
     "NoDisplay",
     "NoGrasp",
+    "NoPlan",
+    "PlanningError",
     "RollerctlError",
     "SolverError",
     "UnknownConfiguration",
+    "UnsupportedGoal",
     "UsageError",
     "ValidationError",
 ]
@@ -86,3 +89,24 @@ class ValidationError(RollerctlError):
 
 class NoDisplay(RollerctlError):
     """A GUI was asked for where there is no display to open it on."""
+
+
+class PlanningError(RollerctlError):
+    """A plan could not be made or its model not built."""
+
+
+class NoPlan(PlanningError):
+    """No sequence of allowed segments reaches the goal; ``closest_rad`` says how close."""
+
+    def __init__(self, start: str, final: str, closest_rad: float, detail: str = "") -> None:
+        self.start = start
+        self.final = final
+        self.closest_rad = closest_rad
+        super().__init__(
+            f"no plan from {start} to the goal ending in {final} "
+            f"(closest {closest_rad * 57.29577951308232:.1f}° off){': ' + detail if detail else ''}"
+        )
+
+
+class UnsupportedGoal(PlanningError):
+    """A goal the planner cannot pursue for this object (a face of a sphere, say)."""

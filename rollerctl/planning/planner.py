@@ -1,0 +1,214 @@
+"""The planner: a search over configuration sequences, the rotation amounts in closed form.
+
+A plan is a path in the graph of allowed transitions (:mod:`rollerctl.planning.transitions`)
+from the configuration in force to the final one, with motions
+(:mod:`rollerctl.planning.motions`) in some of the configurations it visits. For each path
+and each choice of at most three motion slots along it, the transitions' predicted rotations
+(:mod:`rollerctl.planning.effects`) are fixed, and the motions' amounts solve
+
+    R_goal R_0ᵀ = F_k Rot(u_m, θ_m) ⋯ F_1 Rot(u_1, θ_1) F_0
+                = Rot(e_m, θ_m) ⋯ Rot(e_1, θ_1) · F_k ⋯ F_0,   e_i = (F_k ⋯ F_i) u_i,
+
+by :func:`~rollerctl.planning.decomposition.decompose` (from a path VVV → VVH → VVV, the
+Z-X-Z Euler angles). Among the solutions whose predicted error is within a fraction of the
+goal's tolerance (a transition's small side rotation makes a one-motion plan inexact, not
+useless) the planner keeps the one of least predicted time (transitions: their model
+duration; motions: angle / rate). Pure: no I/O, no clock but
+the planning time it reports.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from rollerctl.contact import ObjectShape, Sphere
+from rollerctl.exceptions import NoPlan, UnsupportedGoal
+from rollerctl.planning.decomposition import decompose
+from rollerctl.planning.effects import SegmentEffect, apply, motion_effect, predict_transitions
+from rollerctl.planning.goals import Goal, target_rotation_G
+from rollerctl.planning.motions import MOTION_AXES, ROTATION_RATE_RAD_S
+from rollerctl.planning.segments import AXES_G, Motion, Plan, Segment, Transition
+from rollerctl.planning.transitions import ALLOWED_TRANSITIONS, allowed_from
+
+__all__ = ["Planner", "PlannerSettings"]
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Bounds and rates of the search.
+
+    Attributes:
+        rate_rad_s: rotation speed of a motion [rad/s].
+        max_segments: longest plan (transitions and motions).
+        max_motions: most motions in a plan (three: any rotation).
+        min_motion_rad: no plan has a motion smaller than this [rad] (above the executor's
+            stop threshold, so that a re-plan does not repeat a finished motion).
+        accept_fraction: largest predicted error of an accepted plan, as a fraction of the
+            goal's tolerance.
+        avoid: configurations a plan must not visit (VVH for a heavy or slippery object:
+            its R_X leans on torsional friction).
+    """
+
+    rate_rad_s: float = ROTATION_RATE_RAD_S
+    max_segments: int = 7
+    max_motions: int = 3
+    min_motion_rad: float = math.radians(0.25)
+    accept_fraction: float = 0.5
+    avoid: frozenset[str] = frozenset()
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    segments: tuple[Segment, ...]
+    time_s: float
+    error_rad: float
+
+
+class Planner:
+    """Plans for one object: its transitions' effects predicted once, at construction."""
+
+    def __init__(
+        self,
+        shape: ObjectShape,
+        settings: PlannerSettings | None = None,
+        home: str = "VVV",
+    ) -> None:
+        """Build the model: each allowed transition run once on the kinematic plant.
+
+        Args:
+            shape: the grasped object (a :class:`~rollerctl.contact.Sphere`).
+            settings: the search's bounds and rates.
+            home: the configuration whose nominal grasp the hand starts from (the grasps of
+                the others are those the transitions reach from it).
+
+        Raises:
+            UnsupportedGoal: a shape other than a sphere (its transitions are not modelled).
+            PlanningError: a transition's prediction failed.
+        """
+        if not isinstance(shape, Sphere):
+            raise UnsupportedGoal(f"plans for a {type(shape).__name__}: only spheres so far")
+        self.shape = shape
+        self.settings = settings or PlannerSettings()
+        self.home = home
+        avoid = self.settings.avoid
+        pairs = tuple((a, b) for (a, b) in ALLOWED_TRANSITIONS if a not in avoid and b not in avoid)
+        self.transitions: dict[tuple[str, str], SegmentEffect] = predict_transitions(
+            home, pairs, shape.radius_m
+        )
+
+    def effect(self, segment: Segment, configuration: str) -> SegmentEffect:
+        """The model's effect of ``segment`` run with ``configuration`` in force."""
+        if isinstance(segment, Transition):
+            return self.transitions[(configuration, segment.to)]
+        return motion_effect(segment, self.settings.rate_rad_s)
+
+    def predict(
+        self, pose_G: pin.SE3, configuration: str, segments: tuple[Segment, ...]
+    ) -> list[pin.SE3]:
+        """The object pose after each segment, by the model (``pose_G``: before the first)."""
+        out = []
+        for s in segments:
+            pose_G = apply(self.effect(s, configuration), pose_G)
+            configuration = s.to if isinstance(s, Transition) else configuration
+            out.append(pose_G)
+        return out
+
+    def plan(self, pose_G: pin.SE3, configuration: str, goal: Goal) -> Plan:
+        """The plan of least predicted time from ``pose_G`` in ``configuration`` to ``goal``.
+
+        Args:
+            pose_G: the object pose (estimate) in G.
+            configuration: the configuration in force.
+            goal: what to reach; its final configuration defaults to ``configuration``.
+
+        Raises:
+            NoPlan: no allowed sequence within the settings' bounds reaches the goal.
+            UnsupportedGoal: the goal does not apply to this object.
+        """
+        t0 = time.perf_counter()
+        start_R = pose_G.rotation
+        target_R = target_rotation_G(goal, start_R, self.shape)
+        final = goal.final_configuration or configuration
+        initial_error = float(np.linalg.norm(pin.log3(target_R @ start_R.T)))
+        if configuration == final and initial_error <= goal.tolerance_rad:
+            return Plan((), configuration, 0.0, initial_error, time.perf_counter() - t0)
+        accept_rad = self.settings.accept_fraction * goal.tolerance_rad
+        best: _Candidate | None = None
+        for path in self._paths(configuration, final):
+            for candidate in self._solve_path(path, start_R, target_R, accept_rad):
+                if best is None or (candidate.time_s, candidate.error_rad) < (
+                    best.time_s - 1e-9,
+                    best.error_rad,
+                ):
+                    best = candidate
+        if best is None:
+            raise NoPlan(configuration, final, initial_error)
+        end = self.predict(pose_G, configuration, best.segments)
+        end_R = end[-1].rotation if end else start_R
+        return Plan(
+            best.segments,
+            configuration,
+            best.time_s,
+            float(np.linalg.norm(pin.log3(target_R @ end_R.T))),
+            time.perf_counter() - t0,
+        )
+
+    def _paths(self, start: str, final: str) -> Iterator[tuple[str, ...]]:
+        """Configuration sequences from ``start`` to ``final`` short enough for a plan."""
+        s = self.settings
+        stack: list[tuple[str, ...]] = [(start,)]
+        while stack:
+            path = stack.pop()
+            if path[-1] == final:
+                yield path
+            if len(path) - 1 >= s.max_segments:
+                continue
+            for nxt in allowed_from(path[-1], s.avoid):
+                if (path[-1], nxt) in self.transitions:
+                    stack.append((*path, nxt))
+
+    def _solve_path(
+        self, path: tuple[str, ...], start_R: np.ndarray, target_R: np.ndarray, accept_rad: float
+    ) -> Iterator[_Candidate]:
+        """The plans along ``path`` within ``accept_rad``: each choice of motion slots."""
+        s = self.settings
+        n_transitions = len(path) - 1
+        effects = [self.transitions[(a, b)] for a, b in itertools.pairwise(path)]
+        transition_time_s = sum(e.duration_s for e in effects)
+        # after[i]: the product of the transitions after visit i (F_k ⋯ F_{i+1})
+        after = [np.eye(3)] * len(path)
+        for i in range(len(path) - 2, -1, -1):
+            after[i] = after[i + 1] @ effects[i].rotation_G
+        slots = [(i, axis) for i, c in enumerate(path) for axis in MOTION_AXES.get(c, {})]
+        budget = min(s.max_motions, s.max_segments - n_transitions)
+        a = target_R @ start_R.T @ after[0].T
+        for m in range(budget + 1):
+            for chosen in itertools.combinations(slots, m):
+                axes = [after[i] @ AXES_G[axis] for i, axis in chosen]
+                for angles, residual in decompose(a, axes, accept_rad):
+                    if min(map(abs, angles), default=math.inf) >= s.min_motion_rad:
+                        yield self._candidate(path, chosen, angles, residual, transition_time_s)
+
+    def _candidate(
+        self,
+        path: tuple[str, ...],
+        chosen: tuple[tuple[int, str], ...],
+        angles: tuple[float, ...],
+        residual_rad: float,
+        transition_time_s: float,
+    ) -> _Candidate:
+        by_visit = dict(zip(chosen, angles, strict=True))
+        segments: list[Segment] = []
+        for i, c in enumerate(path):
+            if i > 0:
+                segments.append(Transition(c))
+            segments += [Motion(c, axis, angle) for (v, axis), angle in by_visit.items() if v == i]
+        motion_time_s = sum(abs(t) for t in angles) / self.settings.rate_rad_s
+        return _Candidate(tuple(segments), transition_time_s + motion_time_s, residual_rad)
