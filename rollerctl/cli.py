@@ -38,6 +38,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
     "evaluate": ("rollerctl.commands.evaluate", "lockstep matrix: balls × motions, transitions"),
+    "goals": ("rollerctl.commands.goals", "orientation goals planned and executed in lockstep"),
 }
 
 

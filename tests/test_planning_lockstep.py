@@ -1,0 +1,118 @@
+"""The planner's model and its executor against the physics (lockstep PyBullet simulation).
+
+Each segment kind's predicted effect is compared with what the simulated ball does (ground
+truth), and goals of ±90° about X, Y and Z are executed closed loop: each segment run by the
+:class:`~rollerctl.planning.GoalExecutor` on the controller's estimate and re-planned from it,
+the result judged against ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rollerctl.commands.goals import execute_in_lockstep
+from rollerctl.contact import Sphere
+from rollerctl.params import NOMINAL_SPHERE
+from rollerctl.planning import (
+    AXES_G,
+    ExecutionState,
+    Motion,
+    OrientationGoal,
+    Planner,
+    Segment,
+    Transition,
+)
+
+pytest.importorskip("pybullet")
+from rollerctl.sim.lockstep import Lockstep
+
+R = NOMINAL_SPHERE.radius
+DEG = math.pi / 180.0
+#: Largest angle between a segment's predicted and simulated rotation [rad], and the
+#: largest difference of their centre displacements [m] (the stated bound of the model).
+EFFECT_BOUND_RAD = 2.0 * DEG
+EFFECT_BOUND_M = 2e-3
+#: The goal's bounds against ground truth.
+GOAL_BOUND_RAD = 3.0 * DEG
+GOAL_BOUND_M = 3e-3
+
+
+@pytest.fixture(scope="module")
+def planner() -> Planner:
+    return Planner(Sphere(R))
+
+
+def _truth(loop: Lockstep) -> pin.SE3:
+    o = loop.scene.object_state()
+    x, y, z, w = o.orientation_xyzw
+    return pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.array(o.position_m))
+
+
+def _run_segment(loop: Lockstep, segment: Segment, rate_rad_s: float) -> None:
+    """Run one segment open loop (a transition until in force, a motion for its time)."""
+    if isinstance(segment, Transition):
+        loop.mode = segment.to
+        for _ in range(2500):
+            if loop.controller.active == segment.to:
+                break
+            loop.tick(np.zeros(6))
+    else:
+        twist = np.zeros(6)
+        twist[3:] = math.copysign(rate_rad_s, segment.amount_rad) * segment.axis_G
+        loop.run(twist, abs(segment.amount_rad) / rate_rad_s)
+    loop.run(np.zeros(6), 0.1)  # settle
+
+
+@pytest.mark.parametrize(
+    "segments",
+    [
+        (
+            Transition("VVH"),
+            Motion("VVH", "RX", 30 * DEG),
+            Transition("VVV"),
+            Motion("VVV", "RZ", -30 * DEG),
+            Transition("HHx"),
+        ),
+        (Transition("VVH"), Transition("HHx")),
+    ],
+    ids=["VVH-RX-VVV-RZ-HHx", "VVH-HHx"],
+)
+def test_segment_effects_match_the_simulation(planner, segments):
+    """Each allowed transition and motion does in physics what the model predicts (≤ 2°, 2 mm)."""
+    loop = Lockstep("VVV", radius_m=R)
+    loop.run(np.zeros(6), 0.1)
+    configuration = "VVV"
+    for segment in segments:
+        before = _truth(loop)
+        _run_segment(loop, segment, planner.settings.rate_rad_s)
+        after = _truth(loop)
+        assert loop.controller.fault is None, loop.controller.fault
+        effect = planner.effect(segment, configuration)
+        actual_R = after.rotation @ before.rotation.T
+        error_rad = float(np.linalg.norm(pin.log3(actual_R @ effect.rotation_G.T)))
+        shift_m = after.translation - before.translation
+        assert error_rad <= EFFECT_BOUND_RAD, (
+            f"{segment.describe()}: {math.degrees(error_rad):.2f}° from the model"
+        )
+        assert np.linalg.norm(shift_m - effect.translation_G) <= EFFECT_BOUND_M, segment
+        if isinstance(segment, Transition):
+            configuration = segment.to
+
+
+@pytest.mark.parametrize(
+    "axis, degrees",
+    [(a, d) for a in ("RX", "RY", "RZ") for d in (90, -90)],
+    ids=[f"{a}{d:+d}" for a in ("RX", "RY", "RZ") for d in (90, -90)],
+)
+def test_goal_reached_in_the_simulation(planner, axis, degrees):
+    """±90° about each axis, closed loop on the estimate: ≤ 3° and ≤ 3 mm from the goal."""
+    goal = OrientationGoal.rotate(AXES_G[axis], degrees * DEG)
+    run, loop = execute_in_lockstep(planner, goal)
+    assert run.state == ExecutionState.SUCCEEDED.value, run.reason
+    assert run.error_deg <= math.degrees(GOAL_BOUND_RAD), run
+    assert run.centre_error_mm <= GOAL_BOUND_M * 1e3, run
+    assert loop.controller.active == "VVV" and loop.controller.fault is None
