@@ -60,7 +60,7 @@ class PlannerSettings:
     max_segments: int = 7
     max_motions: int = 3
     min_motion_rad: float = math.radians(0.25)
-    accept_fraction: float = 0.5
+    accept_fraction: float = 0.6
     avoid: frozenset[str] = frozenset()
 
 
@@ -191,6 +191,8 @@ class Planner:
         a = target_R @ start_R.T @ after[0].T
         for m in range(budget + 1):
             for chosen in itertools.combinations(slots, m):
+                if _idle_detour(path, {i for i, _ in chosen}):
+                    continue
                 axes = [after[i] @ AXES_G[axis] for i, axis in chosen]
                 for angles, residual in decompose(a, axes, accept_rad):
                     if min(map(abs, angles), default=math.inf) >= s.min_motion_rad:
@@ -212,3 +214,13 @@ class Planner:
             segments += [Motion(c, axis, angle) for (v, axis), angle in by_visit.items() if v == i]
         motion_time_s = sum(abs(t) for t in angles) / self.settings.rate_rad_s
         return _Candidate(tuple(segments), transition_time_s + motion_time_s, residual_rad)
+
+
+def _idle_detour(path: tuple[str, ...], moving: set[int]) -> bool:
+    """Whether ``path`` goes A → B → A with no motion in B.
+
+    Such a detour only adds the model's small side rotations of its two transitions: a plan
+    that leans on them to close the last fraction of a degree chases model error, not the
+    goal, and a re-plan from the estimate would ask for it again and again.
+    """
+    return any(path[i - 1] == path[i + 1] and i not in moving for i in range(1, len(path) - 1))
