@@ -187,12 +187,17 @@ class GoalExecutor:
         if self.replans > self.settings.max_replans:
             reason = f"not reached after {self.settings.max_replans} re-plans"
             return self._end(obs, ExecutionState.ABORTED, reason)
-        return self._replan(obs)
+        return self._replan(obs, self.plan.segments[1:] if self.plan else None)
 
-    def _replan(self, obs: Observation) -> ExecutorOutput:
-        """Plan the rest from ``obs``: succeed on an empty plan, abort on none."""
+    def _replan(self, obs: Observation, route: tuple[Segment, ...] | None = None) -> ExecutorOutput:
+        """Plan the rest from ``obs`` (along ``route`` if it still reaches the goal).
+
+        Succeeds on an empty plan, aborts on none.
+        """
         try:
-            self.plan = self.planner.plan(obs.object_pose_G, obs.active, self._absolute_goal())
+            self.plan = self.planner.plan(
+                obs.object_pose_G, obs.active, self._absolute_goal(), route
+            )
         except PlanningError as exc:
             return self._end(obs, ExecutionState.ABORTED, str(exc))
         self._segment_start_s = self._progress_s = obs.time_s

@@ -22,7 +22,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,13 +120,24 @@ class Planner:
             out.append(pose_G)
         return out
 
-    def plan(self, pose_G: pin.SE3, configuration: str, goal: Goal) -> Plan:
+    def plan(
+        self,
+        pose_G: pin.SE3,
+        configuration: str,
+        goal: Goal,
+        route: tuple[Segment, ...] | None = None,
+    ) -> Plan:
         """The plan of least predicted time from ``pose_G`` in ``configuration`` to ``goal``.
 
         Args:
             pose_G: the object pose (estimate) in G.
             configuration: the configuration in force.
             goal: what to reach; its final configuration defaults to ``configuration``.
+            route: the rest of the plan being run, if any. Its configurations and motion
+                axes are kept, the amounts solved again, when that reaches the goal within
+                its tolerance (a motion left out when it falls below the smallest): a
+                re-plan does not switch routes over the estimate's fraction of a degree
+                between segments. Otherwise, and without it, the full search.
 
         Raises:
             NoPlan: no allowed sequence within the settings' bounds reaches the goal.
@@ -139,15 +150,24 @@ class Planner:
         initial_error = float(np.linalg.norm(pin.log3(target_R @ start_R.T)))
         if configuration == final and initial_error <= goal.tolerance_rad:
             return Plan((), configuration, 0.0, initial_error, time.perf_counter() - t0)
-        accept_rad = self.settings.accept_fraction * goal.tolerance_rad
-        best: _Candidate | None = None
-        for path in self._paths(configuration, final):
-            for candidate in self._solve_path(path, start_R, target_R, accept_rad):
-                if best is None or (candidate.time_s, candidate.error_rad) < (
-                    best.time_s - 1e-9,
-                    best.error_rad,
-                ):
-                    best = candidate
+        best = None
+        if route is not None:
+            path = (configuration, *(s.to for s in route if isinstance(s, Transition)))
+            slots = _route_slots(route)
+            if path[-1] == final:
+                subsets = [
+                    c for m in range(len(slots) + 1) for c in itertools.combinations(slots, m)
+                ]
+                best = _fastest(
+                    self._solve_path(path, start_R, target_R, goal.tolerance_rad, subsets)
+                )
+        if best is None:
+            accept_rad = self.settings.accept_fraction * goal.tolerance_rad
+            best = _fastest(
+                c
+                for path in self._paths(configuration, final)
+                for c in self._solve_path(path, start_R, target_R, accept_rad)
+            )
         if best is None:
             raise NoPlan(configuration, final, initial_error)
         end = self.predict(pose_G, configuration, best.segments)
@@ -175,9 +195,18 @@ class Planner:
                     stack.append((*path, nxt))
 
     def _solve_path(
-        self, path: tuple[str, ...], start_R: np.ndarray, target_R: np.ndarray, accept_rad: float
+        self,
+        path: tuple[str, ...],
+        start_R: np.ndarray,
+        target_R: np.ndarray,
+        accept_rad: float,
+        choices: list[tuple[tuple[int, str], ...]] | None = None,
     ) -> Iterator[_Candidate]:
-        """The plans along ``path`` within ``accept_rad``: each choice of motion slots."""
+        """The plans along ``path`` within ``accept_rad``, for each choice of motion slots.
+
+        A slot is (visit index in ``path``, axis); ``choices`` default: every choice within
+        the settings' bounds.
+        """
         s = self.settings
         n_transitions = len(path) - 1
         effects = [self.transitions[(a, b)] for a, b in itertools.pairwise(path)]
@@ -189,14 +218,15 @@ class Planner:
         slots = [(i, axis) for i, c in enumerate(path) for axis in MOTION_AXES.get(c, {})]
         budget = min(s.max_motions, s.max_segments - n_transitions)
         a = target_R @ start_R.T @ after[0].T
-        for m in range(budget + 1):
-            for chosen in itertools.combinations(slots, m):
-                if _idle_detour(path, {i for i, _ in chosen}):
-                    continue
-                axes = [after[i] @ AXES_G[axis] for i, axis in chosen]
-                for angles, residual in decompose(a, axes, accept_rad):
-                    if min(map(abs, angles), default=math.inf) >= s.min_motion_rad:
-                        yield self._candidate(path, chosen, angles, residual, transition_time_s)
+        if choices is None:
+            choices = [c for m in range(budget + 1) for c in itertools.combinations(slots, m)]
+        for chosen in choices:
+            if len(chosen) > budget or _idle_detour(path, {i for i, _ in chosen}):
+                continue
+            axes = [after[i] @ AXES_G[axis] for i, axis in chosen]
+            for angles, residual in decompose(a, axes, accept_rad):
+                if min(map(abs, angles), default=math.inf) >= s.min_motion_rad:
+                    yield self._candidate(path, chosen, angles, residual, transition_time_s)
 
     def _candidate(
         self,
@@ -224,3 +254,19 @@ def _idle_detour(path: tuple[str, ...], moving: set[int]) -> bool:
     goal, and a re-plan from the estimate would ask for it again and again.
     """
     return any(path[i - 1] == path[i + 1] and i not in moving for i in range(1, len(path) - 1))
+
+
+def _fastest(candidates: Iterable[_Candidate]) -> _Candidate | None:
+    """The candidate of least time (of least error among equal times)."""
+    return min(candidates, key=lambda c: (round(c.time_s, 9), c.error_rad), default=None)
+
+
+def _route_slots(route: tuple[Segment, ...]) -> tuple[tuple[int, str], ...]:
+    """The motion slots (visit index, axis) of a sequence of segments."""
+    visit, out = 0, []
+    for segment in route:
+        if isinstance(segment, Transition):
+            visit += 1
+        else:
+            out.append((visit, segment.axis))
+    return tuple(out)
