@@ -27,6 +27,7 @@ from rollerctl.planning import (
     AXES_G,
     MOTION_AXES,
     ExecutionState,
+    ExecutorSettings,
     FaceUpGoal,
     GoalExecutor,
     Motion,
@@ -129,14 +130,19 @@ def test_plan_composes_to_the_goal(planner, name, goal):
     assert plan.predicted_error_rad == pytest.approx(_angle(end.rotation, target), abs=1e-9)
     assert plan.final_configuration == "VVV"
     assert len(plan.segments) <= planner.settings.max_segments
-    configuration = "VVV"
+    configuration, visits = "VVV", [["VVV", 0]]
     for segment in plan.segments:
         if isinstance(segment, Transition):
             assert (configuration, segment.to) in ALLOWED_TRANSITIONS
             configuration = segment.to
+            visits.append([configuration, 0])
         else:
             assert segment.configuration == configuration
             assert segment.axis in MOTION_AXES[configuration]
+            assert abs(segment.amount_rad) >= planner.settings.min_motion_rad
+            visits[-1][1] += 1
+    for before, visit, after in zip(visits, visits[1:], visits[2:], strict=False):
+        assert not (before[0] == after[0] and visit[1] == 0), "an idle A → B → A detour"
     assert planning_s < 0.2, f"planning took {planning_s * 1e3:.0f} ms"
 
 
@@ -152,6 +158,25 @@ def test_plans_of_the_axes_are_the_expected_routes(planner):
     y = planner.plan(START_G, "VVV", OrientationGoal.rotate(AXES_G["RY"], math.pi / 2))
     assert [s.axis for s in y.segments if isinstance(s, Motion)] == ["RZ", "RX", "RZ"]
     assert y.predicted_time_s > x.predicted_time_s > z.predicted_time_s
+
+
+def test_replan_keeps_the_route_and_solves_its_amounts_again(planner):
+    """0.4° off about X: the running VVV R_Z is kept (within 0.5°), a fresh plan detours."""
+    goal = OrientationGoal.rotate(AXES_G["RZ"], math.pi / 2)
+    (motion,) = planner.plan(START_G, "VVV", goal).segments
+    target = target_rotation_G(goal, START_G.rotation, planner.shape)
+    absolute = OrientationGoal(tuple(pin.Quaternion(target).coeffs()))
+    nudged = pin.SE3(rotation_about(AXES_G["RX"], 0.4 * DEG), START_G.translation)
+    kept = planner.plan(nudged, "VVV", absolute, route=(motion,))
+    assert [(type(s), s.axis) for s in kept.segments] == [(Motion, "RZ")]
+    assert kept.predicted_error_rad < goal.tolerance_rad
+    fresh = planner.plan(nudged, "VVV", absolute)  # accepted within 0.6 × 0.5°: through VVH
+    assert Transition("VVH") in fresh.segments
+    assert fresh.predicted_error_rad < planner.settings.accept_fraction * goal.tolerance_rad
+    # a route that cannot reach the goal any more gives way to the full search
+    turn_x = OrientationGoal.rotate(AXES_G["RX"], 1.0)
+    other = planner.plan(START_G, "VVV", turn_x, route=(motion,))
+    assert [s.axis for s in other.segments if isinstance(s, Motion)] == ["RX"]
 
 
 def test_goal_within_tolerance_gives_an_empty_plan(planner):
@@ -301,3 +326,13 @@ def test_executor_aborts_when_a_transition_never_ends(planner):
     out = _drive(executor, plant, 30.0)
     assert out.state is ExecutionState.ABORTED and "timeout" in out.reason
     assert "→ VVH" in out.reason
+
+
+def test_executor_aborts_after_too_many_segments(planner):
+    """A goal that needs more segments than allowed aborts with the count, not forever."""
+    plant = _ModelPlant(planner)
+    goal = OrientationGoal.rotate(AXES_G["RY"], math.pi / 2)  # five segments
+    executor = GoalExecutor(planner, goal, ExecutorSettings(max_segments=2))
+    out = _drive(executor, plant, 60.0)
+    assert out.state is ExecutionState.ABORTED and "after 2 segments" in out.reason
+    assert len(executor.done) == 2

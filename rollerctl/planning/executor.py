@@ -13,7 +13,7 @@ when the rest about its axis is below ``stop_rad``. After every segment the rest
 is re-planned from the estimate; the goal succeeds when the plan is empty (within its
 tolerance, in its final configuration). It aborts, with the reason, on a controller fault,
 a configuration not in force, a segment past its time, no progress, no plan, or too many
-re-plans: never a silent stop.
+segments: never a silent stop.
 """
 
 from __future__ import annotations
@@ -93,7 +93,9 @@ class ExecutorSettings:
     timeout_margin_s: float = 2.0  # ... plus this
     stall_s: float = 1.5  # a motion aborts when its rest has not shrunk for this long ...
     stall_rad: float = math.radians(0.5)  # ... by this much
-    max_replans: int = 12
+    #: A goal aborts after this many segments (a plan has at most 7: the rest is room for
+    #: corrections of what the estimate sees after it).
+    max_segments: int = 24
 
 
 class GoalExecutor:
@@ -113,7 +115,6 @@ class GoalExecutor:
         #: The configuration to end in: the goal's, or the one in force at the first step.
         self.final_configuration: str | None = goal.final_configuration
         self.plan: Plan | None = None
-        self.replans = 0
         #: The segments run so far, in order, each with the estimate's pose at its end.
         self.done: list[tuple[Segment, pin.SE3]] = []
         self._mode: str | None = None
@@ -183,9 +184,8 @@ class GoalExecutor:
 
     def _segment_done(self, obs: Observation, segment: Segment) -> ExecutorOutput:
         self.done.append((segment, pin.SE3(obs.object_pose_G)))
-        self.replans += 1
-        if self.replans > self.settings.max_replans:
-            reason = f"not reached after {self.settings.max_replans} re-plans"
+        if len(self.done) >= self.settings.max_segments:
+            reason = f"not reached after {len(self.done)} segments"
             return self._end(obs, ExecutionState.ABORTED, reason)
         return self._replan(obs, self.plan.segments[1:] if self.plan else None)
 
