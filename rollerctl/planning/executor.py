@@ -184,10 +184,11 @@ class GoalExecutor:
 
     def _segment_done(self, obs: Observation, segment: Segment) -> ExecutorOutput:
         self.done.append((segment, pin.SE3(obs.object_pose_G)))
-        if len(self.done) >= self.settings.max_segments:
+        out = self._replan(obs, self.plan.segments[1:] if self.plan else None)
+        if out.state is ExecutionState.ACTIVE and len(self.done) >= self.settings.max_segments:
             reason = f"not reached after {len(self.done)} segments"
             return self._end(obs, ExecutionState.ABORTED, reason)
-        return self._replan(obs, self.plan.segments[1:] if self.plan else None)
+        return out
 
     def _replan(self, obs: Observation, route: tuple[Segment, ...] | None = None) -> ExecutorOutput:
         """Plan the rest from ``obs`` (along ``route`` if it still reaches the goal).
