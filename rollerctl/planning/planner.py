@@ -12,9 +12,10 @@ and each choice of at most three motion slots along it, the transitions' predict
 by :func:`~rollerctl.planning.decomposition.decompose` (from a path VVV → VVH → VVV, the
 Z-X-Z Euler angles). Among the solutions whose predicted error is within a fraction of the
 goal's tolerance (a transition's small side rotation makes a one-motion plan inexact, not
-useless) the planner keeps the one of least predicted time (transitions: their model
-duration; motions: angle / rate). Pure: no I/O, no clock but
-the planning time it reports.
+useless), with no motion below the smallest and no idle A → B → A detour, the planner keeps
+the one of least predicted time (transitions: their model duration; motions: angle / rate).
+A re-plan given the rest of the running plan keeps its route while that still reaches the
+goal. Pure: no I/O, no clock but the planning time it reports.
 """
 
 from __future__ import annotations
