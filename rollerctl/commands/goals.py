@@ -87,6 +87,7 @@ def execute_in_lockstep(
     goal: OrientationGoal,
     name: str = "",
     mass_kg: float = NOMINAL_SPHERE.mass_kg,
+    friction: float = NOMINAL_SPHERE.friction,
     limit_s: float = 60.0,
 ) -> tuple[GoalRun, object]:
     """Execute ``goal`` from a settled VVV grasp in the lockstep simulation.
@@ -101,7 +102,7 @@ def execute_in_lockstep(
     from rollerctl.sim.lockstep import Lockstep  # PyBullet: the sim extra
 
     radius_m = planner.shape.radius_m
-    loop = Lockstep("VVV", radius_m=radius_m, mass_kg=mass_kg)
+    loop = Lockstep("VVV", radius_m=radius_m, mass_kg=mass_kg, friction=friction)
     loop.run(np.zeros(6), 0.1)
     start = _truth_G(loop)
     t0 = loop.scene.time_s
@@ -221,6 +222,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--mass", type=float, default=NOMINAL_SPHERE.mass_kg, metavar="KG",
         help=f"sphere mass [kg] (default {NOMINAL_SPHERE.mass_kg:g})",
     )  # fmt: skip
+    parser.add_argument(
+        "--friction", type=float, default=NOMINAL_SPHERE.friction, metavar="MU",
+        help=f"ball-roller friction (default {NOMINAL_SPHERE.friction:g})",
+    )  # fmt: skip
     parser.add_argument("--no-axes", action="store_true", help="skip the ±90° axis goals")
     parser.add_argument("--json", action="store_true", help="print every run as JSON")
     return parser
@@ -239,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         goals = ([] if args.no_axes else axis_goals()) + random_goals(args.n, args.seed)
         for name, goal in goals:
-            run, _ = execute_in_lockstep(planner, goal, name, args.mass)
+            run, _ = execute_in_lockstep(planner, goal, name, args.mass, args.friction)
             runs.append(run)
             print(
                 f"  {name:<9} {run.state:<9} {run.error_deg:6.2f}° {run.centre_error_mm:5.2f} mm "
