@@ -2,7 +2,8 @@
 
 Measured at the nominal sphere (``rollerctl.sim.lockstep``, from each source's settled
 grasp, zero twist until the goal is in force, then 0.3 s at rest; figures are ground truth:
-rotation about X of G, centre displacement). The planner reads :data:`ALLOWED_TRANSITIONS`
+rotation about X of G, centre displacement; the allowed pairs out of VVH also from the grasp
+VVV → VVH leaves, the one plans use). The planner reads :data:`ALLOWED_TRANSITIONS`
 only; :data:`AVOIDED_TRANSITIONS` records why every other ordered pair is left out, so that
 a pair is never dropped silently. A pair moves from one table to the other on a new
 measurement, with its reason.
@@ -17,9 +18,11 @@ __all__ = ["ALLOWED_TRANSITIONS", "AVOIDED_TRANSITIONS", "allowed_from"]
 #: (source, goal) → what was measured: the pair works.
 ALLOWED_TRANSITIONS: dict[tuple[str, str], str] = {
     ("VVV", "VVH"): "finger 3's pivot turns alone: 0.1° and 0.07 mm, 1.56 s",
-    ("VVH", "VVV"): "finger 3's pivot turns alone: 1.1° and 1.1 mm, 1.56 s",
+    ("VVH", "VVV"): "finger 3's pivot turns alone: 0.06° and 0.07 mm from the grasp VVV → VVH "
+    "leaves (1.1° and 1.1 mm from VVH's nominal grasp), 1.56 s",
     ("VVV", "HHx"): "pivots 1, 2 turn the ball +89.8° about X, centre kept (0.2 mm), 1.56 s",
-    ("VVH", "HHx"): "pivots 1, 2 turn the ball +89.3° about X, centre 8 mm off, 1.56 s",
+    ("VVH", "HHx"): "pivots 1, 2 turn the ball +89.9° about X, centre 0.3 mm off from the grasp "
+    "VVV → VVH leaves (+89.3° and 8 mm from VVH's nominal grasp), 1.56 s",
 }
 
 _TWO_FINGERS = "works, but holds the ball on two fingers for nothing VVV and VVH lack"
