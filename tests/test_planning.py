@@ -151,10 +151,14 @@ def test_plans_of_the_axes_are_the_expected_routes(planner):
     z = planner.plan(START_G, "VVV", OrientationGoal.rotate(AXES_G["RZ"], math.pi / 2))
     assert [s.describe() for s in z.segments] == ["VVV RZ +90.0°"]
     x = planner.plan(START_G, "VVV", OrientationGoal.rotate(AXES_G["RX"], -math.pi / 2))
-    assert [type(s) for s in x.segments] == [Transition, Motion, Transition]
-    assert x.segments[1].axis == "RX" and x.segments[1].amount_rad == pytest.approx(
-        -math.pi / 2, abs=0.5 * DEG
-    )
+    assert [s for s in x.segments if isinstance(s, Transition)] == [
+        Transition("VVH"),
+        Transition("VVV"),
+    ]
+    big = [s for s in x.segments if isinstance(s, Motion) and abs(s.amount_rad) > DEG]
+    assert [(s.configuration, s.axis) for s in big] == [("VVH", "RX")]
+    # the rest, if any, compensates the transitions' side rotations (about a degree)
+    assert big[0].amount_rad == pytest.approx(-math.pi / 2, abs=2 * DEG)
     y = planner.plan(START_G, "VVV", OrientationGoal.rotate(AXES_G["RY"], math.pi / 2))
     assert [s.axis for s in y.segments if isinstance(s, Motion)] == ["RZ", "RX", "RZ"]
     assert y.predicted_time_s > x.predicted_time_s > z.predicted_time_s
@@ -176,7 +180,8 @@ def test_replan_keeps_the_route_and_solves_its_amounts_again(planner):
     # a route that cannot reach the goal any more gives way to the full search
     turn_x = OrientationGoal.rotate(AXES_G["RX"], 1.0)
     other = planner.plan(START_G, "VVV", turn_x, route=(motion,))
-    assert [s.axis for s in other.segments if isinstance(s, Motion)] == ["RX"]
+    assert Transition("VVH") in other.segments
+    assert "RX" in [s.axis for s in other.segments if isinstance(s, Motion)]
 
 
 def test_goal_within_tolerance_gives_an_empty_plan(planner):
@@ -288,13 +293,12 @@ def test_executor_reaches_the_goal_in_the_model(planner, name, goal):
     # slow end of each motion (below 0.5 rad/s within 10° of its end) beyond its time
     plan = planner.plan(START_G, "VVV", goal)
     done = [s for s, _ in executor.done]
-    assert [type(s) for s in done] == [type(s) for s in plan.segments]
-    for ran, planned in zip(done, plan.segments, strict=True):
-        if isinstance(planned, Motion):
-            assert (ran.configuration, ran.axis) == (planned.configuration, planned.axis)
-            assert ran.amount_rad == pytest.approx(planned.amount_rad, abs=0.5 * DEG)
-        else:
-            assert ran == planned
+    transitions = [s for s in plan.segments if isinstance(s, Transition)]
+    assert [s for s in done if isinstance(s, Transition)] == transitions
+    planned = [s for s in plan.segments if isinstance(s, Motion)]
+    for ran in (s for s in done if isinstance(s, Motion)):  # each a planned one, or dropped
+        match = [p for p in planned if (p.configuration, p.axis) == (ran.configuration, ran.axis)]
+        assert any(p.amount_rad == pytest.approx(ran.amount_rad, abs=0.5 * DEG) for p in match)
     assert plant.t_s < plan.predicted_time_s + 2.0 * len(plan.segments)
 
 

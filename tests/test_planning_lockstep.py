@@ -57,7 +57,7 @@ def _run_segment(loop: Lockstep, segment: Segment, rate_rad_s: float) -> None:
     if isinstance(segment, Transition):
         loop.mode = segment.to
         for _ in range(2500):
-            if loop.controller.active == segment.to:
+            if loop.controller.active == segment.to and getattr(loop.controller, "settled", True):
                 break
             loop.tick(np.zeros(6))
     else:

@@ -113,7 +113,10 @@ def execute_in_lockstep(
     last_plan = None
     for _ in range(round(limit_s / loop.dt_s)):
         c = loop.controller
-        out = executor.step(Observation(loop.scene.time_s, c.object_pose_G, c.active, c.fault))
+        settled = getattr(c, "settled", True)
+        out = executor.step(
+            Observation(loop.scene.time_s, c.object_pose_G, c.active, c.fault, settled)
+        )
         if out.plan is not None and out.plan is not last_plan:
             last_plan = out.plan
             planning_s = max(planning_s, out.plan.planning_time_s)

@@ -6,8 +6,8 @@ the :class:`~rollerctl.control.Controller` drives a
 :class:`~rollerctl.kinematic_plant.KinematicPlant` until the goal configuration is in force;
 the plant's no-slip contacts are those the controller's transition roles press (a soft
 finger where two pivots turn together: their torsional friction turns the object; point
-contacts elsewhere). The object's rotation and its centre's displacement over that run,
-and its duration, are the prediction, never written down.
+contacts elsewhere: :func:`plant_contacts`). The object's rotation and its centre's
+displacement over that run, and its duration, are the prediction, never written down.
 
 What a transition does depends on where it starts: VVH → VVV turns the ball 1.2° from
 VVH's nominal grasp (the ball 6 mm toward finger 3) but not from the grasp VVV → VVH
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from rollerctl.configurations import nominal_grasp
+from rollerctl.configurations import configuration, nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller, JointState, Target
 from rollerctl.control.roles import Role, transition_roles
@@ -45,14 +45,8 @@ __all__ = [
     "predict_transitions",
 ]
 
-#: The plant's contact model per controller role during a transition (OPEN and APPROACH:
-#: not in contact).
-_PLANT_CONTACT: dict[Role, ContactType] = {
-    Role.DRIVE: ContactType.SOFT,
-    Role.DRIVE_TORSION: ContactType.POINT,
-    Role.DRIVE_POINT: ContactType.POINT,
-    Role.SUPPORT: ContactType.POINT,
-}
+#: Controller roles whose fingers touch the object during a transition.
+_TOUCHING = frozenset({Role.DRIVE, Role.DRIVE_TORSION, Role.DRIVE_POINT, Role.SUPPORT})
 
 
 @dataclass(frozen=True)
@@ -99,6 +93,23 @@ class GraspState:
         return cls(configuration, grasp.q, pin.SE3(np.eye(3), grasp.object_position_G.copy()))
 
 
+def plant_contacts(source: str, goal: str) -> dict[int, ContactType]:
+    """The plant's no-slip contacts during ``source`` → ``goal`` (the physics, not the QP).
+
+    The fingers the controller's transition roles press; point contacts, except that where
+    two or more pivots turn together their fingers are soft: the contacts' torsional
+    friction turns the ball with the pivots (measured: +89.8° about X in VVV → HHx), however
+    lightly the controller's QP prices that spin. One pivot turning alone (finger 3 into
+    VVH) does not turn the ball against the other two contacts' friction (measured 0.1°).
+    """
+    letters = configuration(source).roles, configuration(goal).roles
+    roles = transition_roles(source, goal)
+    pressed = [i for i, r in roles.items() if r in _TOUCHING]
+    turning = [i for i in pressed if letters[0][i] is not None and letters[0][i] != letters[1][i]]
+    soft = set(turning) if len(turning) >= 2 else set()
+    return {i: ContactType.SOFT if i in soft else ContactType.POINT for i in pressed}
+
+
 def predict_transition(
     state: GraspState,
     goal: str,
@@ -126,8 +137,7 @@ def predict_transition(
     start_G = pin.SE3(state.object_pose_G)
     controller = Controller(model, source, object_pose_G=start_G, shape=shape)
     plant = KinematicPlant(model, shape, state.theta_rad, start_G)
-    roles = transition_roles(source, goal)
-    types = {i: _PLANT_CONTACT[r] for i, r in roles.items() if r in _PLANT_CONTACT}
+    types = plant_contacts(source, goal)
     q_dot = np.zeros(9)
     target = Target(np.zeros(6), goal)
     for k in range(1, round(timeout_s / dt_s) + 1):
@@ -136,7 +146,7 @@ def predict_transition(
             raise PlanningError(f"{source} → {goal}: the controller's tick gave {diag.status!r}")
         q_dot = command.velocity_rad_s
         plant.step(q_dot, dt_s, types)
-        if diag.active:
+        if diag.active and getattr(controller, "settled", True):  # every stage done
             end_G = plant.object_pose_G
             effect = SegmentEffect(
                 end_G.rotation @ start_G.rotation.T,

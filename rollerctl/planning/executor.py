@@ -51,12 +51,14 @@ class Observation:
         object_pose_G: the object pose: the controller's estimate, or a measurement.
         active: the configuration in force (a transition's source while it runs).
         fault: the controller's fault, if any (a lost object).
+        settled: the controller's transition has no stage left (centring, seating).
     """
 
     time_s: float
     object_pose_G: pin.SE3
     active: str
     fault: str | None = None
+    settled: bool = True
 
 
 @dataclass(frozen=True)
@@ -148,7 +150,7 @@ class GoalExecutor:
             return self._end(obs, ExecutionState.ABORTED, reason)
         if isinstance(segment, Transition):
             self._mode = segment.to
-            if obs.active == segment.to:
+            if obs.active == segment.to and obs.settled:
                 return self._segment_done(obs, segment)
             return self._output(obs, np.zeros(6))
         return self._motion(obs, segment)
