@@ -19,7 +19,7 @@ from rollerctl.control.settings import ControllerSettings
 from rollerctl.linalg import clamp, row_dot, skew
 from rollerctl.params import FINGERS
 
-__all__ = ["Yielding", "approach_speeds_m_s", "horizontal_directions"]
+__all__ = ["Yielding", "approach_speeds_m_s", "horizontal_directions", "opposed_fingers"]
 
 
 def horizontal_directions(normals_G: np.ndarray) -> np.ndarray:
@@ -32,6 +32,15 @@ def horizontal_directions(normals_G: np.ndarray) -> np.ndarray:
     flat = normals_G * np.array([1.0, 1.0, 0.0])
     norm = np.sqrt(row_dot(flat, flat))
     return flat / np.maximum(norm, 1e-9)[:, None]
+
+
+def opposed_fingers(contacts: RollerContacts, opposed_cos: float) -> np.ndarray:
+    """(3, 3) per pair of fingers (index finger − 1): do their contacts squeeze each other?"""
+    out = np.zeros((len(FINGERS), len(FINGERS)), dtype=bool)
+    idx = np.array(contacts.fingers, dtype=int) - 1
+    squeeze = horizontal_directions(contacts.normal_G)
+    out[np.ix_(idx, idx)] = squeeze @ squeeze.T < opposed_cos
+    return out
 
 
 def approach_speeds_m_s(
@@ -53,10 +62,13 @@ class Yielding:
     def __init__(self, settings: ControllerSettings) -> None:
         self.settings = settings
         self.fraction = np.zeros(len(FINGERS))
+        #: (3, 3) which fingers' contacts oppose each other, at the last update.
+        self.opposed = np.zeros((len(FINGERS), len(FINGERS)), dtype=bool)
 
     def reset(self) -> None:
         """Every finger presses."""
         self.fraction = np.zeros(len(FINGERS))
+        self.opposed[:] = False
 
     def update(
         self,
@@ -71,10 +83,10 @@ class Yielding:
         idx = [contacts.fingers[k] - 1 for k in rows]
         out = np.zeros(len(FINGERS))
         out[idx] = self.fraction[idx]  # a finger that does not press does not yield
+        self.opposed = opposed_fingers(contacts, s.opposed_cos)
         if rows:
             speeds = approach_speeds_m_s(contacts, twist_G, centre_G)[rows]
-            squeeze = horizontal_directions(contacts.normal_G[rows])
-            opposed = squeeze @ squeeze.T < s.opposed_cos  # the diagonal is never opposed
+            opposed = self.opposed[np.ix_(idx, idx)]  # the diagonal is never opposed
             # toward finger a and away from an opposite b: min(speed_a, −speed_b), the best b
             pair = np.minimum(speeds[:, None], -speeds[None, :])
             best = np.where(opposed, pair, -np.inf).max(axis=1) - s.yield_deadband_m_s
