@@ -26,6 +26,8 @@ from rollerctl.planning import (
     AVOIDED_TRANSITIONS,
     AXES_G,
     MOTION_AXES,
+    WORKING_CENTRES,
+    Centre,
     ExecutionState,
     ExecutorSettings,
     FaceUpGoal,
@@ -136,6 +138,8 @@ def test_plan_composes_to_the_goal(planner, name, goal):
             assert (configuration, segment.to) in ALLOWED_TRANSITIONS
             configuration = segment.to
             visits.append([configuration, 0])
+        elif isinstance(segment, Centre):  # to the working centre, before the motions
+            assert segment.configuration == configuration in WORKING_CENTRES
         else:
             assert segment.configuration == configuration
             assert segment.axis in MOTION_AXES[configuration]
@@ -235,8 +239,8 @@ def test_face_up_goal_of_a_sphere_is_refused(planner):
 class _ModelPlant:
     """A plant that does what the planner's model says: the executor's ideal world.
 
-    Motions integrate the commanded angular rate; a transition comes into force after its
-    predicted duration and applies its predicted rotation then.
+    Motions and centre moves integrate the commanded twist; a transition comes into force
+    after its predicted duration and applies its predicted rotation and displacement then.
     """
 
     def __init__(self, planner: Planner, stuck: bool = False) -> None:
@@ -259,13 +263,15 @@ class _ModelPlant:
             if self.t_s >= self._switch[1]:
                 effect = self.planner.transitions[(self.active, mode)]
                 self.pose_G = pin.SE3(
-                    effect.rotation_G @ self.pose_G.rotation, self.pose_G.translation
+                    effect.rotation_G @ self.pose_G.rotation,
+                    self.pose_G.translation + effect.translation_G,
                 )
                 self.active, self._switch = mode, None
             return
         if not self.stuck:
             self.pose_G = pin.SE3(
-                pin.exp3(twist_G[3:] * dt_s) @ self.pose_G.rotation, self.pose_G.translation
+                pin.exp3(twist_G[3:] * dt_s) @ self.pose_G.rotation,
+                self.pose_G.translation + twist_G[:3] * dt_s,
             )
 
 
@@ -340,3 +346,47 @@ def test_executor_aborts_after_too_many_segments(planner):
     out = _drive(executor, plant, 60.0)
     assert out.state is ExecutionState.ABORTED and "after 2 segments" in out.reason
     assert len(executor.done) == 2
+
+
+def test_plans_through_vvh_move_to_its_working_centre(planner):
+    """After → VVH the plan moves the centre onto the X axis before R_X (WORKING_CENTRES)."""
+    x = planner.plan(START_G, "VVV", OrientationGoal.rotate(AXES_G["RX"], math.pi / 2))
+    kinds = [type(s) for s in x.segments]
+    assert kinds[:3] == [Transition, Centre, Motion], x.describe()
+    centre = x.segments[1]
+    assert centre.configuration == "VVH"
+    poses = planner.predict(START_G, "VVV", x.segments)
+    # the transition leaves the centre 5.5 mm toward finger 3, the move brings it back
+    assert poses[0].translation[1] - START_G.translation[1] > 4e-3
+    assert abs(poses[1].translation[1] - centre.position_G[1]) < 1e-9
+
+
+def test_centre_goal_moves_along_the_pure_axes_and_refuses_the_others(planner):
+    """A centre goal 2 mm along Y in VVV is one centre move; 2 mm along X is refused."""
+    along_y = OrientationGoal(None, frame="relative", position_G=(0.0, 2e-3, 0.0))
+    plan = planner.plan(START_G, "VVV", along_y)
+    assert [type(s) for s in plan.segments] == [Centre]
+    assert plan.segments[0].position_G[1] == pytest.approx(START_G.translation[1] + 2e-3)
+    plant = _ModelPlant(planner)
+    out = _drive(GoalExecutor(planner, along_y), plant, 10.0)
+    assert out.state is ExecutionState.SUCCEEDED, out.reason
+    assert plant.pose_G.translation[1] - START_G.translation[1] == pytest.approx(2e-3, abs=5e-4)
+    assert out.remaining_m < along_y.position_tolerance_m
+    along_x = OrientationGoal(None, frame="relative", position_G=(2e-3, 0.0, 0.0))
+    with pytest.raises(UnsupportedGoal, match="only along T_Y"):
+        planner.plan(START_G, "VVV", along_x)
+    bad = _drive(GoalExecutor(planner, along_x), _ModelPlant(planner), 1.0)
+    assert bad.state is ExecutionState.ABORTED and bad.bad_goal
+
+
+def test_stopped_goal_ends_with_zero_twist_and_its_reason(planner):
+    """A goal stopped from outside (a cancel) ends at once, canceled, with zero twist."""
+    plant = _ModelPlant(planner)
+    executor = GoalExecutor(planner, OrientationGoal.rotate(AXES_G["RZ"], 1.0))
+    for _ in range(20):
+        out = executor.step(plant.observe())
+        plant.apply(out.twist_G, out.mode, 0.01)
+    assert out.twist_G.any()
+    stopped = executor.stop(ExecutionState.CANCELED, "canceled")
+    assert stopped.state is ExecutionState.CANCELED and not stopped.twist_G.any()
+    assert executor.step(plant.observe()) is stopped

@@ -16,9 +16,12 @@ import pytest
 
 from rollerctl.commands.goals import execute_in_lockstep
 from rollerctl.contact import Sphere
+from rollerctl.control.centre_hold import held_axes
 from rollerctl.params import NOMINAL_SPHERE
 from rollerctl.planning import (
     AXES_G,
+    CENTRE_SPEED_M_S,
+    Centre,
     ExecutionState,
     Motion,
     OrientationGoal,
@@ -26,6 +29,7 @@ from rollerctl.planning import (
     Segment,
     Transition,
 )
+from rollerctl.planning.effects import CENTRE_STOP_M, centre_twist
 
 pytest.importorskip("pybullet")
 from rollerctl.sim.lockstep import Lockstep
@@ -53,13 +57,24 @@ def _truth(loop: Lockstep) -> pin.SE3:
 
 
 def _run_segment(loop: Lockstep, segment: Segment, rate_rad_s: float) -> None:
-    """Run one segment open loop (a transition until in force, a motion for its time)."""
+    """Run one segment: a transition until settled, a centre move to the estimate, a motion.
+
+    The centre move is commanded as the executor does; the motion open loop for its time.
+    """
     if isinstance(segment, Transition):
         loop.mode = segment.to
         for _ in range(2500):
-            if loop.controller.active == segment.to and getattr(loop.controller, "settled", True):
+            if loop.controller.active == segment.to and loop.controller.settled:
                 break
             loop.tick(np.zeros(6))
+    elif isinstance(segment, Centre):
+        axes = held_axes(segment.configuration)
+        for _ in range(2500):
+            estimate = loop.controller.object_pose_G.translation
+            error = np.where(axes, np.asarray(segment.position_G) - estimate, 0.0)
+            if np.linalg.norm(error) <= CENTRE_STOP_M:
+                break
+            loop.tick(centre_twist(error, CENTRE_SPEED_M_S))
     else:
         twist = np.zeros(6)
         twist[3:] = math.copysign(rate_rad_s, segment.amount_rad) * segment.axis_G
@@ -68,21 +83,28 @@ def _run_segment(loop: Lockstep, segment: Segment, rate_rad_s: float) -> None:
 
 
 @pytest.mark.parametrize(
-    "segments",
+    "names",
     [
-        (
-            Transition("VVH"),
-            Motion("VVH", "RX", 30 * DEG),
-            Transition("VVV"),
-            Motion("VVV", "RZ", -30 * DEG),
-            Transition("HHx"),
-        ),
-        (Transition("VVH"), Transition("HHx")),
+        ("VVH", "centre", "RX+30", "VVV", "RZ-30", "HHx"),
+        ("VVH", "centre", "HHx"),
     ],
-    ids=["VVH-RX-VVV-RZ-HHx", "VVH-HHx"],
+    ids=["VVH-centre-RX-VVV-RZ-HHx", "VVH-centre-HHx"],
 )
-def test_segment_effects_match_the_simulation(planner, segments):
-    """Each allowed transition and motion does in physics what the model predicts (≤ 2°, 2 mm)."""
+def test_segment_effects_match_the_simulation(planner, names):
+    """Each allowed transition, centre move and motion does in physics what the model says.
+
+    Within 2° and 2 mm, each from the grasp the previous one left.
+    """
+    centre_G = tuple(map(float, planner.centres["VVH"][0]))
+    by_name = {
+        "VVH": Transition("VVH"),
+        "VVV": Transition("VVV"),
+        "HHx": Transition("HHx"),
+        "centre": Centre("VVH", centre_G),
+        "RX+30": Motion("VVH", "RX", 30 * DEG),
+        "RZ-30": Motion("VVV", "RZ", -30 * DEG),
+    }
+    segments = [by_name[n] for n in names]
     loop = Lockstep("VVV", radius_m=R)
     loop.run(np.zeros(6), 0.1)
     configuration = "VVV"
@@ -91,7 +113,7 @@ def test_segment_effects_match_the_simulation(planner, segments):
         _run_segment(loop, segment, planner.settings.rate_rad_s)
         after = _truth(loop)
         assert loop.controller.fault is None, loop.controller.fault
-        effect = planner.effect(segment, configuration)
+        effect = planner.effect(segment, configuration, before)
         actual_R = after.rotation @ before.rotation.T
         error_rad = float(np.linalg.norm(pin.log3(actual_R @ effect.rotation_G.T)))
         shift_m = after.translation - before.translation
@@ -103,9 +125,18 @@ def test_segment_effects_match_the_simulation(planner, segments):
             configuration = segment.to
 
 
+#: One of the six goals in the suite (through VVH, its centre move and back: ~15 s alone);
+#: the others with ``-m slow``, the full matrix by ``rollerctl goals``.
+_AXIS_GOALS = [
+    pytest.param(a, d, marks=() if (a, d) == ("RX", 90) else pytest.mark.slow)
+    for a in ("RX", "RY", "RZ")
+    for d in (90, -90)
+]
+
+
 @pytest.mark.parametrize(
     "axis, degrees",
-    [(a, d) for a in ("RX", "RY", "RZ") for d in (90, -90)],
+    _AXIS_GOALS,
     ids=[f"{a}{d:+d}" for a in ("RX", "RY", "RZ") for d in (90, -90)],
 )
 def test_goal_reached_in_the_simulation(planner, axis, degrees):

@@ -13,6 +13,7 @@ from rollerctl.planning.decomposition import decompose, rotation_about, wrap_rad
 from rollerctl.planning.effects import (
     GraspState,
     SegmentEffect,
+    TransitionModel,
     apply,
     motion_effect,
     predict_transition,
@@ -25,10 +26,22 @@ from rollerctl.planning.executor import (
     GoalExecutor,
     Observation,
 )
-from rollerctl.planning.goals import FaceUpGoal, Goal, OrientationGoal, target_rotation_G
-from rollerctl.planning.motions import AVOIDED_MOTIONS, MOTION_AXES, ROTATION_RATE_RAD_S
+from rollerctl.planning.goals import (
+    FaceUpGoal,
+    Goal,
+    OrientationGoal,
+    target_position_G,
+    target_rotation_G,
+)
+from rollerctl.planning.motions import (
+    AVOIDED_MOTIONS,
+    CENTRE_SPEED_M_S,
+    MOTION_AXES,
+    ROTATION_RATE_RAD_S,
+    WORKING_CENTRES,
+)
 from rollerctl.planning.planner import Planner, PlannerSettings
-from rollerctl.planning.segments import AXES_G, Motion, Plan, Segment, Transition
+from rollerctl.planning.segments import AXES_G, Centre, Motion, Plan, Segment, Transition
 from rollerctl.planning.transitions import ALLOWED_TRANSITIONS, AVOIDED_TRANSITIONS
 
 __all__ = [
@@ -36,8 +49,11 @@ __all__ = [
     "AVOIDED_MOTIONS",
     "AVOIDED_TRANSITIONS",
     "AXES_G",
+    "CENTRE_SPEED_M_S",
     "MOTION_AXES",
     "ROTATION_RATE_RAD_S",
+    "WORKING_CENTRES",
+    "Centre",
     "ExecutionState",
     "ExecutorOutput",
     "ExecutorSettings",
@@ -54,12 +70,14 @@ __all__ = [
     "Segment",
     "SegmentEffect",
     "Transition",
+    "TransitionModel",
     "apply",
     "decompose",
     "motion_effect",
     "predict_transition",
     "predict_transitions",
     "rotation_about",
+    "target_position_G",
     "target_rotation_G",
     "wrap_rad",
 ]

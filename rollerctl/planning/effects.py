@@ -9,17 +9,22 @@ finger where two pivots turn together: their torsional friction turns the object
 contacts elsewhere: :func:`plant_contacts`). The object's rotation and its centre's
 displacement over that run, and its duration, are the prediction, never written down.
 
-What a transition does depends on where it starts: VVH → VVV turns the ball 1.2° from
-VVH's nominal grasp (the ball 6 mm toward finger 3) but not from the grasp VVV → VVH
-leaves (the ball where VVV held it). So each configuration's grasp is the one the
-transitions reach from the home configuration's nominal grasp (breadth first through the
-allowed pairs), and every allowed pair is run from its source's grasp:
-:func:`predict_transitions`, cached per home, pairs and sphere radius.
+A transition runs until the controller is settled (every stage of main's staged
+transitions: centring, turn, seat, settle), so the centring and settling stages'
+displacements are in the prediction: VVV → VVH ends at VVH's nominal centre, 5.5 mm toward
+finger 3 (R 30 mm). What a transition does depends on where it starts (VVH → VVV turns the
+ball 1.0° from VVH's nominal centre, 0.05° from the X axis), so each configuration's grasp is
+the one the transitions reach from the home configuration's nominal grasp (breadth first
+through the allowed pairs), moved to the configuration's working centre where it has one
+(:data:`~rollerctl.planning.motions.WORKING_CENTRES`, :func:`predict_centring`: the
+controller commanded what the executor commands), and every allowed pair is run from its
+source's grasp: :func:`predict_transitions`, cached per home, pairs and sphere radius.
 """
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,22 +33,36 @@ import pinocchio as pin
 from rollerctl.configurations import configuration, nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller, JointState, Target
+from rollerctl.control.centre_hold import held_axes
 from rollerctl.control.roles import Role, transition_roles
 from rollerctl.exceptions import PlanningError
 from rollerctl.grasp import ContactType
 from rollerctl.kinematic_plant import KinematicPlant
 from rollerctl.model import HandModel
 from rollerctl.planning.decomposition import rotation_about
-from rollerctl.planning.segments import Motion
+from rollerctl.planning.motions import CENTRE_SPEED_M_S, WORKING_CENTRES
+from rollerctl.planning.segments import Centre, Motion
 
 __all__ = [
+    "CENTRE_STOP_M",
     "GraspState",
     "SegmentEffect",
+    "TransitionModel",
     "apply",
+    "centre_effect",
+    "centre_twist",
     "motion_effect",
+    "predict_centring",
     "predict_transition",
     "predict_transitions",
 ]
+
+#: A centre move ends with less than this left [m] (on the estimate).
+CENTRE_STOP_M = 2e-4
+#: Near its end a centre move's speed is this gain × the rest [1/s] ...
+CENTRE_GAIN_1_S = 5.0
+#: ... but not below this [m/s].
+CENTRE_MIN_SPEED_M_S = 5e-4
 
 #: Controller roles whose fingers touch the object during a transition.
 _TOUCHING = frozenset({Role.DRIVE, Role.DRIVE_TORSION, Role.DRIVE_POINT, Role.SUPPORT})
@@ -78,6 +97,18 @@ def motion_effect(motion: Motion, rate_rad_s: float) -> SegmentEffect:
     )
 
 
+def centre_effect(centre: Centre, position_G: np.ndarray) -> SegmentEffect:
+    """A centre move from ``position_G`` [m]: the exact translation on its pure axes.
+
+    Its duration: the distance at the planned speed, plus the profiled end's time constant.
+    """
+    axes = held_axes(centre.configuration)
+    shift = np.where(axes, np.asarray(centre.position_G) - position_G, 0.0)
+    distance_m = float(np.linalg.norm(shift))
+    duration_s = distance_m / CENTRE_SPEED_M_S + (1.0 / CENTRE_GAIN_1_S if distance_m else 0.0)
+    return SegmentEffect(np.eye(3), shift, duration_s)
+
+
 @dataclass(frozen=True)
 class GraspState:
     """A settled grasp in the model: configuration, joint angles, object pose in G."""
@@ -110,6 +141,51 @@ def plant_contacts(source: str, goal: str) -> dict[int, ContactType]:
     return {i: ContactType.SOFT if i in soft else ContactType.POINT for i in pressed}
 
 
+def _closed_loop(
+    state: GraspState,
+    goal: str,
+    radius_m: float,
+    model: HandModel,
+    twist_of: Callable[[pin.SE3], np.ndarray | None],
+    what: str,
+    dt_s: float,
+    timeout_s: float,
+) -> tuple[SegmentEffect, GraspState]:
+    """Run the controller on the kinematic plant from ``state``, toward ``goal``.
+
+    Each tick ``twist_of(estimate)`` gives the twist to command, or None when the segment is
+    done (asked only once ``goal`` is settled). The effect is the plant's (the model's
+    object), from the start to that tick.
+    """
+    source = state.configuration
+    shape = Sphere(radius_m)
+    start_G = pin.SE3(state.object_pose_G)
+    controller = Controller(model, source, object_pose_G=start_G, shape=shape)
+    plant = KinematicPlant(model, shape, state.theta_rad, start_G)
+    types = plant_contacts(source, goal)
+    q_dot = np.zeros(9)
+    twist = np.zeros(6)
+    for k in range(round(timeout_s / dt_s) + 1):
+        if controller.settled and controller.active == goal:
+            twist = twist_of(controller.object_pose_G)
+            if twist is None:
+                end_G = plant.object_pose_G
+                effect = SegmentEffect(
+                    end_G.rotation @ start_G.rotation.T,
+                    end_G.translation - start_G.translation,
+                    k * dt_s,
+                )
+                return effect, GraspState(goal, plant.theta_rad.copy(), pin.SE3(end_G))
+        command, diag = controller.step(
+            JointState(plant.theta_rad, q_dot), Target(twist, goal), dt_s, dt_s
+        )
+        if diag.status != "solved":
+            raise PlanningError(f"{what}: the controller's tick gave {diag.status!r}")
+        q_dot = command.velocity_rad_s
+        plant.step(q_dot, dt_s, types)
+    raise PlanningError(f"{what}: not done after {timeout_s:g} s (model)")
+
+
 def predict_transition(
     state: GraspState,
     goal: str,
@@ -120,6 +196,9 @@ def predict_transition(
 ) -> tuple[SegmentEffect, GraspState]:
     """The effect of the transition from ``state`` to ``goal``, and the grasp it leaves.
 
+    Zero twist until the controller says the goal is settled (every stage of the
+    transition done: centring, turn, seat, settle).
+
     Args:
         state: the grasp the transition starts from.
         goal: the configuration to go to.
@@ -129,39 +208,79 @@ def predict_transition(
         timeout_s: longest run [s] before the prediction is given up.
 
     Raises:
-        PlanningError: the goal configuration was not in force within ``timeout_s``, or the
+        PlanningError: the goal configuration was not settled within ``timeout_s``, or the
             controller did not solve a tick.
     """
-    source = state.configuration
-    shape = Sphere(radius_m)
-    start_G = pin.SE3(state.object_pose_G)
-    controller = Controller(model, source, object_pose_G=start_G, shape=shape)
-    plant = KinematicPlant(model, shape, state.theta_rad, start_G)
-    types = plant_contacts(source, goal)
-    q_dot = np.zeros(9)
-    target = Target(np.zeros(6), goal)
-    for k in range(1, round(timeout_s / dt_s) + 1):
-        command, diag = controller.step(JointState(plant.theta_rad, q_dot), target, dt_s, dt_s)
-        if diag.status != "solved":
-            raise PlanningError(f"{source} → {goal}: the controller's tick gave {diag.status!r}")
-        q_dot = command.velocity_rad_s
-        plant.step(q_dot, dt_s, types)
-        if diag.active and getattr(controller, "settled", True):  # every stage done
-            end_G = plant.object_pose_G
-            effect = SegmentEffect(
-                end_G.rotation @ start_G.rotation.T,
-                end_G.translation - start_G.translation,
-                k * dt_s,
-            )
-            return effect, GraspState(goal, plant.theta_rad.copy(), pin.SE3(end_G))
-    raise PlanningError(f"{source} → {goal}: not in force after {timeout_s:g} s (model)")
+    what = f"{state.configuration} → {goal}"
+    return _closed_loop(state, goal, radius_m, model, lambda _: None, what, dt_s, timeout_s)
+
+
+def predict_centring(
+    state: GraspState,
+    position_G: np.ndarray,
+    radius_m: float,
+    model: HandModel,
+    dt_s: float = 0.01,
+    timeout_s: float = 6.0,
+) -> tuple[SegmentEffect, GraspState]:
+    """The effect of a :class:`~rollerctl.planning.segments.Centre` move from ``state``.
+
+    The controller is commanded what the executor commands
+    (:func:`centre_twist`) until its estimate is within :data:`CENTRE_STOP_M` of
+    ``position_G`` on the configuration's pure axes.
+    """
+    axes = held_axes(state.configuration)
+
+    def twist_of(estimate_G: pin.SE3) -> np.ndarray | None:
+        error = np.where(axes, position_G - estimate_G.translation, 0.0)
+        if np.linalg.norm(error) <= CENTRE_STOP_M:
+            return None
+        return centre_twist(error, CENTRE_SPEED_M_S)
+
+    what = f"{state.configuration} centre"
+    return _closed_loop(
+        state, state.configuration, radius_m, model, twist_of, what, dt_s, timeout_s
+    )
+
+
+def centre_twist(error_G: np.ndarray, speed_m_s: float) -> np.ndarray:
+    """The twist [m/s, rad/s] (6, G) that moves the centre by ``error_G`` [m]: profiled.
+
+    The planned speed far from the end, :data:`CENTRE_GAIN_1_S` × the rest near it (never
+    below :data:`CENTRE_MIN_SPEED_M_S`), never past it.
+    """
+    distance_m = float(np.linalg.norm(error_G))
+    twist = np.zeros(6)
+    if distance_m > 0.0:
+        speed = min(speed_m_s, max(CENTRE_MIN_SPEED_M_S, CENTRE_GAIN_1_S * distance_m))
+        twist[:3] = speed * error_G / distance_m
+    return twist
+
+
+@dataclass(frozen=True)
+class TransitionModel:
+    """What the model predicts for the allowed transitions, from the home grasp on.
+
+    Attributes:
+        transitions: (source, goal) → the transition's effect from the grasp it starts in.
+        centres: configuration → (the working centre [m] (G), the effect of the
+            :class:`~rollerctl.planning.segments.Centre` move to it from where the
+            transition into the configuration leaves the centre) (``WORKING_CENTRES``).
+    """
+
+    transitions: dict[tuple[str, str], SegmentEffect]
+    centres: dict[str, tuple[np.ndarray, SegmentEffect]]
 
 
 @functools.lru_cache(maxsize=32)
 def predict_transitions(
     home: str, pairs: tuple[tuple[str, str], ...], radius_m: float
-) -> dict[tuple[str, str], SegmentEffect]:
+) -> TransitionModel:
     """The effect of each pair reachable from ``home``'s nominal grasp (cached).
+
+    Breadth first: each configuration's grasp is the one the first transition into it
+    leaves, moved to its working centre where it has one; every pair is run from its
+    source's grasp.
 
     Args:
         home: the configuration whose nominal grasp the hand starts from.
@@ -173,13 +292,19 @@ def predict_transitions(
     states = {home: GraspState.nominal(home, radius_m, model)}
     queue = [home]
     effects: dict[tuple[str, str], SegmentEffect] = {}
+    centres: dict[str, tuple[np.ndarray, SegmentEffect]] = {}
     while queue:
         source = queue.pop(0)
         for a, b in pairs:
             if a != source:
                 continue
             effects[(a, b)], reached = predict_transition(states[a], b, radius_m, model)
-            if b not in states:
-                states[b] = reached
-                queue.append(b)
-    return effects
+            if b in states:
+                continue
+            if b in WORKING_CENTRES:
+                centre_G = nominal_grasp(WORKING_CENTRES[b][0], radius_m, model).object_position_G
+                effect, reached = predict_centring(reached, centre_G, radius_m, model)
+                centres[b] = (centre_G.copy(), effect)
+            states[b] = reached
+            queue.append(b)
+    return TransitionModel(effects, centres)

@@ -6,7 +6,9 @@ configuration in force, a fault) and returns the twist and configuration to comm
 the goal's state (:class:`ExecutorOutput`). The process around it (a lockstep test, a Zenoh
 client) owns the clock and the wire.
 
-A transition runs until its configuration is in force. A motion turns toward the
+A transition runs until its configuration is in force and settled. A centre move runs
+along the configuration's pure translations until the estimate's centre is within
+``CENTRE_STOP_M`` of its target (profiled like a motion). A motion turns toward the
 orientation the model gives for it from where it started: the rotation rate is the planned
 one far from the end and proportional to what is left near it (never past it); it ends
 when the rest about its axis is below ``stop_rad``. After every segment the rest of the goal
@@ -25,11 +27,19 @@ from enum import Enum
 import numpy as np
 import pinocchio as pin
 
-from rollerctl.exceptions import PlanningError
+from rollerctl.control.centre_hold import held_axes
+from rollerctl.exceptions import PlanningError, UnsupportedGoal
 from rollerctl.planning.decomposition import rotation_about
-from rollerctl.planning.goals import Goal, OrientationGoal, target_rotation_G
+from rollerctl.planning.effects import CENTRE_STOP_M, centre_twist
+from rollerctl.planning.goals import (
+    Goal,
+    OrientationGoal,
+    target_position_G,
+    target_rotation_G,
+)
+from rollerctl.planning.motions import CENTRE_SPEED_M_S
 from rollerctl.planning.planner import Planner
-from rollerctl.planning.segments import Motion, Plan, Segment, Transition
+from rollerctl.planning.segments import Centre, Motion, Plan, Segment, Transition
 
 __all__ = ["ExecutionState", "ExecutorOutput", "ExecutorSettings", "GoalExecutor", "Observation"]
 
@@ -40,6 +50,7 @@ class ExecutionState(Enum):
     ACTIVE = "active"
     SUCCEEDED = "succeeded"
     ABORTED = "aborted"
+    CANCELED = "canceled"
 
 
 @dataclass(frozen=True)
@@ -73,6 +84,10 @@ class ExecutorOutput:
         plan: the plan being run (the latest re-plan).
         segment: how many segments have run (the running one is the first of ``plan``).
         remaining_rad: angle from the estimate to the goal [rad].
+        remaining_m: distance from the estimated centre to the goal's [m] (0: no centre
+            goal).
+        time_left_s: the plan's predicted time less the running segment's elapsed time [s].
+        bad_goal: the goal itself was refused (it does not apply to this object or hand).
     """
 
     twist_G: np.ndarray
@@ -82,6 +97,9 @@ class ExecutorOutput:
     plan: Plan | None
     segment: int
     remaining_rad: float
+    remaining_m: float = 0.0
+    time_left_s: float = 0.0
+    bad_goal: bool = False
 
 
 @dataclass(frozen=True)
@@ -94,7 +112,8 @@ class ExecutorSettings:
     timeout_factor: float = 2.0  # a segment may take this × its predicted time ...
     timeout_margin_s: float = 2.0  # ... plus this
     stall_s: float = 1.5  # a motion aborts when its rest has not shrunk for this long ...
-    stall_rad: float = math.radians(0.5)  # ... by this much
+    stall_rad: float = math.radians(0.5)  # ... by this much (a motion)
+    stall_m: float = 5e-4  # ... by this much (a centre move)
     #: A goal aborts after this many segments (a plan has at most 7: the rest is room for
     #: corrections of what the estimate sees after it).
     max_segments: int = 24
@@ -114,6 +133,7 @@ class GoalExecutor:
         self.goal = goal
         self.settings = settings or ExecutorSettings()
         self.target_R: np.ndarray | None = None
+        self.target_p: np.ndarray | None = None
         #: The configuration to end in: the goal's, or the one in force at the first step.
         self.final_configuration: str | None = goal.final_configuration
         self.plan: Plan | None = None
@@ -121,15 +141,18 @@ class GoalExecutor:
         self.done: list[tuple[Segment, pin.SE3]] = []
         self._mode: str | None = None
         self._segment_start_s = 0.0
+        self._segment_start_G = pin.SE3.Identity()
         self._motion_target_R: np.ndarray | None = None
-        self._best_rest_rad = math.inf
+        self._best_rest = math.inf  # the smallest rest of the running segment [rad or m]
         self._progress_s = 0.0
         self._final: ExecutorOutput | None = None
+        self._last: Observation | None = None  # the latest observation
 
     def step(self, obs: Observation) -> ExecutorOutput:
         """What to command after observing ``obs`` (after the end: the final output)."""
         if self._final is not None:
             return self._final
+        self._last = obs
         if self._mode is None:
             self._mode = obs.active
             self.final_configuration = self.final_configuration or obs.active
@@ -141,7 +164,8 @@ class GoalExecutor:
                     self.goal, obs.object_pose_G.rotation, self.planner.shape
                 )
             except PlanningError as exc:
-                return self._end(obs, ExecutionState.ABORTED, str(exc))
+                return self._end(obs, ExecutionState.ABORTED, f"bad goal: {exc}", bad_goal=True)
+            self.target_p = target_position_G(self.goal, obs.object_pose_G.translation)
             return self._replan(obs)
         segment = self.plan.segments[0]
         limit_s = self._limit_s(segment)
@@ -153,7 +177,31 @@ class GoalExecutor:
             if obs.active == segment.to and obs.settled:
                 return self._segment_done(obs, segment)
             return self._output(obs, np.zeros(6))
+        if isinstance(segment, Centre):
+            return self._centre(obs, segment)
         return self._motion(obs, segment)
+
+    def _centre(self, obs: Observation, centre: Centre) -> ExecutorOutput:
+        s = self.settings
+        if obs.active != centre.configuration:
+            reason = f"{centre.describe()}: {obs.active} in force, not {centre.configuration}"
+            return self._end(obs, ExecutionState.ABORTED, reason)
+        error = np.where(
+            held_axes(centre.configuration),
+            np.asarray(centre.position_G) - obs.object_pose_G.translation,
+            0.0,
+        )
+        rest_m = float(np.linalg.norm(error))
+        if rest_m <= CENTRE_STOP_M:
+            return self._segment_done(obs, centre)
+        if rest_m < self._best_rest - s.stall_m:
+            self._best_rest, self._progress_s = rest_m, obs.time_s
+        elif obs.time_s - self._progress_s > s.stall_s:
+            reason = (
+                f"{centre.describe()}: no progress for {s.stall_s:g} s, {1e3 * rest_m:.1f} mm left"
+            )
+            return self._end(obs, ExecutionState.ABORTED, reason)
+        return self._output(obs, centre_twist(error, CENTRE_SPEED_M_S))
 
     def _motion(self, obs: Observation, motion: Motion) -> ExecutorOutput:
         s = self.settings
@@ -168,8 +216,8 @@ class GoalExecutor:
         rest_rad = float(rest @ motion.axis_G)
         if abs(rest_rad) <= s.stop_rad or rest_rad * motion.amount_rad < 0.0:
             return self._segment_done(obs, motion)
-        if abs(rest_rad) < self._best_rest_rad - s.stall_rad:
-            self._best_rest_rad, self._progress_s = abs(rest_rad), obs.time_s
+        if abs(rest_rad) < self._best_rest - s.stall_rad:
+            self._best_rest, self._progress_s = abs(rest_rad), obs.time_s
         elif obs.time_s - self._progress_s > s.stall_s:
             reason = (
                 f"{motion.describe()}: no progress for {s.stall_s:g} s, "
@@ -201,11 +249,14 @@ class GoalExecutor:
             self.plan = self.planner.plan(
                 obs.object_pose_G, obs.active, self._absolute_goal(), route
             )
+        except UnsupportedGoal as exc:
+            return self._end(obs, ExecutionState.ABORTED, f"bad goal: {exc}", bad_goal=True)
         except PlanningError as exc:
             return self._end(obs, ExecutionState.ABORTED, str(exc))
         self._segment_start_s = self._progress_s = obs.time_s
+        self._segment_start_G = pin.SE3(obs.object_pose_G)
         self._motion_target_R = None
-        self._best_rest_rad = math.inf
+        self._best_rest = math.inf
         if not self.plan.segments:
             return self._end(obs, ExecutionState.SUCCEEDED, "goal reached")
         return self._output(obs, np.zeros(6))
@@ -213,23 +264,36 @@ class GoalExecutor:
     def _absolute_goal(self) -> OrientationGoal:
         """The goal as resolved at the start (a relative goal does not move with the object)."""
         q = pin.Quaternion(self.target_R)
+        position = None if self.target_p is None else tuple(map(float, self.target_p))
         return OrientationGoal(
             (q.x, q.y, q.z, q.w),
             tolerance_rad=self.goal.tolerance_rad,
             final_configuration=self.final_configuration,
+            position_G=position,
+            position_tolerance_m=getattr(self.goal, "position_tolerance_m", 0.0),
         )
 
     def _limit_s(self, segment: Segment) -> float:
         """The longest a segment may run [s]: its predicted duration, scaled, plus a margin."""
         s = self.settings
         configuration = self.plan.start_configuration if self.plan else ""
-        predicted_s = self.planner.effect(segment, configuration).duration_s
+        predicted_s = self.planner.effect(segment, configuration, self._segment_start_G).duration_s
         return s.timeout_factor * predicted_s + s.timeout_margin_s
 
     def _remaining_rad(self, obs: Observation) -> float:
         if self.target_R is None:
             return math.nan
         return float(np.linalg.norm(pin.log3(self.target_R @ obs.object_pose_G.rotation.T)))
+
+    def _remaining_m(self, obs: Observation) -> float:
+        if self.target_p is None:
+            return 0.0
+        return float(np.linalg.norm(self.target_p - obs.object_pose_G.translation))
+
+    def _time_left_s(self, obs: Observation) -> float:
+        if self.plan is None:
+            return 0.0
+        return max(self.plan.predicted_time_s - (obs.time_s - self._segment_start_s), 0.0)
 
     def _output(self, obs: Observation, twist_G: np.ndarray) -> ExecutorOutput:
         return ExecutorOutput(
@@ -240,9 +304,13 @@ class GoalExecutor:
             self.plan,
             len(self.done),
             self._remaining_rad(obs),
+            self._remaining_m(obs),
+            self._time_left_s(obs),
         )
 
-    def _end(self, obs: Observation, state: ExecutionState, reason: str) -> ExecutorOutput:
+    def _end(
+        self, obs: Observation, state: ExecutionState, reason: str, bad_goal: bool = False
+    ) -> ExecutorOutput:
         self._final = ExecutorOutput(
             np.zeros(6),
             self._mode or obs.active,
@@ -251,5 +319,29 @@ class GoalExecutor:
             self.plan,
             len(self.done),
             self._remaining_rad(obs),
+            self._remaining_m(obs),
+            0.0,
+            bad_goal,
         )
         return self._final
+
+    def stop(
+        self,
+        state: ExecutionState = ExecutionState.CANCELED,
+        reason: str = "canceled",
+        bad_goal: bool = False,
+    ) -> ExecutorOutput:
+        """End the goal now, from outside (zero twist): canceled, pre-empted, or aborted.
+
+        Returns the final output (the existing one if the goal had already ended).
+        """
+        if self._final is not None:
+            return self._final
+        if self._last is None:
+            nowhere = Observation(0.0, pin.SE3.Identity(), self._mode or "")
+            out = self._end(nowhere, state, reason, bad_goal)
+            self._final = out = ExecutorOutput(
+                out.twist_G, out.mode, state, reason, None, 0, math.nan, math.nan, 0.0, bad_goal
+            )
+            return out
+        return self._end(self._last, state, reason, bad_goal)

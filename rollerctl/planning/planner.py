@@ -30,12 +30,19 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.contact import ObjectShape, Sphere
+from rollerctl.control.centre_hold import held_axes
 from rollerctl.exceptions import NoPlan, UnsupportedGoal
 from rollerctl.planning.decomposition import decompose
-from rollerctl.planning.effects import SegmentEffect, apply, motion_effect, predict_transitions
-from rollerctl.planning.goals import Goal, target_rotation_G
+from rollerctl.planning.effects import (
+    SegmentEffect,
+    apply,
+    centre_effect,
+    motion_effect,
+    predict_transitions,
+)
+from rollerctl.planning.goals import Goal, target_position_G, target_rotation_G
 from rollerctl.planning.motions import MOTION_AXES, ROTATION_RATE_RAD_S
-from rollerctl.planning.segments import AXES_G, Motion, Plan, Segment, Transition
+from rollerctl.planning.segments import AXES_G, Centre, Motion, Plan, Segment, Transition
 from rollerctl.planning.transitions import ALLOWED_TRANSITIONS, allowed_from
 
 __all__ = ["Planner", "PlannerSettings"]
@@ -51,6 +58,8 @@ class PlannerSettings:
         max_motions: most motions in a plan (three: any rotation).
         min_motion_rad: no plan has a motion smaller than this [rad] (above the executor's
             stop threshold, so that a re-plan does not repeat a finished motion).
+        centre_tolerance_m: a plan moves the centre to a working centre only when it is
+            further than this [m] from it.
         accept_fraction: largest predicted error of an accepted plan, as a fraction of the
             goal's tolerance.
         avoid: configurations a plan must not visit (VVH for a heavy or slippery object:
@@ -61,6 +70,7 @@ class PlannerSettings:
     max_segments: int = 7
     max_motions: int = 3
     min_motion_rad: float = math.radians(0.25)
+    centre_tolerance_m: float = 5e-4
     accept_fraction: float = 0.6
     avoid: frozenset[str] = frozenset()
 
@@ -100,14 +110,17 @@ class Planner:
         self.home = home
         avoid = self.settings.avoid
         pairs = tuple((a, b) for (a, b) in ALLOWED_TRANSITIONS if a not in avoid and b not in avoid)
-        self.transitions: dict[tuple[str, str], SegmentEffect] = predict_transitions(
-            home, pairs, shape.radius_m
-        )
+        model = predict_transitions(home, pairs, shape.radius_m)
+        self.transitions: dict[tuple[str, str], SegmentEffect] = model.transitions
+        #: configuration → (its working centre [m] (G), the centre move's model effect).
+        self.centres: dict[str, tuple[np.ndarray, SegmentEffect]] = model.centres
 
-    def effect(self, segment: Segment, configuration: str) -> SegmentEffect:
-        """The model's effect of ``segment`` run with ``configuration`` in force."""
+    def effect(self, segment: Segment, configuration: str, pose_G: pin.SE3) -> SegmentEffect:
+        """The model's effect of ``segment`` from ``pose_G`` with ``configuration`` in force."""
         if isinstance(segment, Transition):
             return self.transitions[(configuration, segment.to)]
+        if isinstance(segment, Centre):
+            return centre_effect(segment, pose_G.translation)
         return motion_effect(segment, self.settings.rate_rad_s)
 
     def predict(
@@ -116,7 +129,7 @@ class Planner:
         """The object pose after each segment, by the model (``pose_G``: before the first)."""
         out = []
         for s in segments:
-            pose_G = apply(self.effect(s, configuration), pose_G)
+            pose_G = apply(self.effect(s, configuration, pose_G), pose_G)
             configuration = s.to if isinstance(s, Transition) else configuration
             out.append(pose_G)
         return out
@@ -147,9 +160,16 @@ class Planner:
         t0 = time.perf_counter()
         start_R = pose_G.rotation
         target_R = target_rotation_G(goal, start_R, self.shape)
+        target_p = target_position_G(goal, pose_G.translation)
         final = goal.final_configuration or configuration
+        if target_p is not None:
+            self._check_reachable(target_p, pose_G.translation, final, goal.position_tolerance_m)
         initial_error = float(np.linalg.norm(pin.log3(target_R @ start_R.T)))
-        if configuration == final and initial_error <= goal.tolerance_rad:
+        if (
+            configuration == final
+            and initial_error <= goal.tolerance_rad
+            and not self._centre_off(final, pose_G, target_p, goal.position_tolerance_m)
+        ):
             return Plan((), configuration, 0.0, initial_error, time.perf_counter() - t0)
         best = None
         if route is not None:
@@ -171,15 +191,87 @@ class Planner:
             )
         if best is None:
             raise NoPlan(configuration, final, initial_error)
-        end = self.predict(pose_G, configuration, best.segments)
+        segments = self._with_centres(
+            best.segments, pose_G, configuration, target_p, goal.position_tolerance_m
+        )
+        end = self.predict(pose_G, configuration, segments)
         end_R = end[-1].rotation if end else start_R
+        time_s = sum(
+            self.effect(s, c, p).duration_s
+            for s, c, p in zip(
+                segments,
+                _configurations(configuration, segments),
+                [pose_G, *end],
+                strict=False,
+            )
+        )
         return Plan(
-            best.segments,
+            segments,
             configuration,
-            best.time_s,
+            time_s,
             float(np.linalg.norm(pin.log3(target_R @ end_R.T))),
             time.perf_counter() - t0,
         )
+
+    def _centre_off(
+        self, configuration: str, pose_G: pin.SE3, target_G: np.ndarray | None, tol_m: float
+    ) -> bool:
+        """Whether the centre is further than ``tol_m`` from ``target_G`` on the pure axes."""
+        if target_G is None:
+            return False
+        error = np.where(held_axes(configuration), target_G - pose_G.translation, 0.0)
+        return bool(np.linalg.norm(error) > tol_m)
+
+    @staticmethod
+    def _check_reachable(
+        target_G: np.ndarray, position_G: np.ndarray, final: str, tol_m: float
+    ) -> None:
+        """A centre goal moves only along ``final``'s pure translations (Table II).
+
+        Raises:
+            UnsupportedGoal: the goal asks for a move along another axis.
+        """
+        axes = held_axes(final)
+        off = np.where(axes, 0.0, target_G - position_G)
+        if np.linalg.norm(off) > tol_m:
+            pure = ", ".join(f"T_{'XYZ'[k]}" for k in range(3) if axes[k]) or "none"
+            raise UnsupportedGoal(
+                f"centre goal {np.round(1e3 * target_G, 1).tolist()} mm: {final} moves the "
+                f"centre only along {pure} ({1e3 * np.linalg.norm(off):.1f} mm off them)"
+            )
+
+    def _with_centres(
+        self,
+        segments: tuple[Segment, ...],
+        pose_G: pin.SE3,
+        configuration: str,
+        target_G: np.ndarray | None,
+        tol_m: float,
+    ) -> tuple[Segment, ...]:
+        """``segments`` with the centre moves: to each working centre, and to the goal's.
+
+        The working centre of a configuration (``WORKING_CENTRES``) is reached before its
+        motions and its departure: first if the plan starts away from it, after each
+        transition into it that is not the plan's last segment. The goal's centre last.
+        """
+        out: list[Segment] = []
+        visits = _configurations(configuration, segments)
+        pose = pin.SE3(pose_G)
+        for k, (segment, active) in enumerate(zip(segments, visits, strict=True)):
+            arriving = k > 0 and isinstance(segments[k - 1], Transition)
+            if active in self.centres and (k == 0 or arriving):
+                centre = Centre(active, tuple(map(float, self.centres[active][0])))
+                if k > 0 or self._centre_off(
+                    active, pose, self.centres[active][0], self.settings.centre_tolerance_m
+                ):
+                    out.append(centre)
+                    pose = apply(self.effect(centre, active, pose), pose)
+            out.append(segment)
+            pose = apply(self.effect(segment, active, pose), pose)
+        final = Plan(segments, configuration, 0.0, 0.0).final_configuration
+        if self._centre_off(final, pose, target_G, tol_m):
+            out.append(Centre(final, tuple(map(float, target_G))))
+        return tuple(out)
 
     def _paths(self, start: str, final: str) -> Iterator[tuple[str, ...]]:
         """Configuration sequences from ``start`` to ``final`` short enough for a plan."""
@@ -268,6 +360,16 @@ def _route_slots(route: tuple[Segment, ...]) -> tuple[tuple[int, str], ...]:
     for segment in route:
         if isinstance(segment, Transition):
             visit += 1
-        else:
+        elif isinstance(segment, Motion):
             out.append((visit, segment.axis))
     return tuple(out)
+
+
+def _configurations(start: str, segments: tuple[Segment, ...]) -> list[str]:
+    """The configuration in force when each of ``segments`` starts."""
+    out, active = [], start
+    for segment in segments:
+        out.append(active)
+        if isinstance(segment, Transition):
+            active = segment.to
+    return out

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["AXES_G", "Motion", "Plan", "Segment", "Transition"]
+__all__ = ["AXES_G", "Centre", "Motion", "Plan", "Segment", "Transition"]
 
 #: Unit vectors of the rotation axes a motion may turn about, in the palm frame G.
 AXES_G: dict[str, np.ndarray] = {
@@ -52,7 +52,26 @@ class Motion:
         return f"{self.configuration} {self.axis} {math.degrees(self.amount_rad):+.1f}°"
 
 
-Segment = Transition | Motion
+@dataclass(frozen=True)
+class Centre:
+    """Move the object's centre to ``position_G`` along the configuration's pure translations.
+
+    Attributes:
+        configuration: the configuration the move runs in (the one in force).
+        position_G: where the centre goes [m] (G); only the axes ``configuration``
+            translates purely (Table II) are moved, the others are where they are.
+    """
+
+    configuration: str
+    position_G: tuple[float, float, float]
+
+    def describe(self) -> str:
+        """One-line text of the segment."""
+        mm = ", ".join(f"{1e3 * v:+.1f}" for v in self.position_G)
+        return f"{self.configuration} centre → ({mm}) mm"
+
+
+Segment = Transition | Motion | Centre
 
 
 @dataclass(frozen=True)
