@@ -39,6 +39,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
     "evaluate": ("rollerctl.commands.evaluate", "lockstep matrix: balls × motions, transitions"),
     "goals": ("rollerctl.commands.goals", "orientation goals planned and executed in lockstep"),
+    "planner": (
+        "rollerctl.services.planner",
+        "orientation goals over Zenoh, run through cmd/twist and cmd/mode",
+    ),
+    "goto": ("rollerctl.commands.goto", "send an orientation goal to the planner and follow it"),
 }
 
 

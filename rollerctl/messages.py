@@ -13,6 +13,9 @@ Every payload on the wire is a JSON object (UTF-8). One :mod:`msgspec` struct pe
   ``angular[3]`` [rad/s], ``source`` (``odometry``/``feedback``/``sim``/sensor), ``stamp``.
 - :class:`Status` (``status/{component}``): ``component``, ``state`` in :data:`STATES`,
   ``detail``, ``counters{str: number}``, ``stamp``.
+- :class:`GoalCommand` (``cmd/goal``), :class:`GoalCancel` (``cmd/goal_cancel``) and
+  :class:`GoalFeedback` (``state/goal``): orientation goals for ``rollerctl planner``
+  (docs/protocol.md, "Goals").
 
 Public API:
 
@@ -59,9 +62,14 @@ from rollerctl.params import JOINT_NAMES, limits_of
 __all__ = [
     "CHECK_REASONS",
     "CONTACT_STATES",
+    "GOAL_FRAMES",
+    "GOAL_MAX_AGE_S",
+    "GOAL_STATES",
     "MAX_ANGULAR_RAD_S",
     "MAX_CONTINUOUS_POSITION_RAD",
     "MAX_FUTURE_SKEW_S",
+    "MAX_GOAL_OFFSET_M",
+    "MAX_GOAL_TOLERANCE_M",
     "MAX_JOINT_EFFORT",
     "MAX_JOINT_POSITION_RAD",
     "MAX_JOINT_VELOCITY_RAD_S",
@@ -77,6 +85,9 @@ __all__ = [
     "STAMP_WINDOWS",
     "STATES",
     "TWIST_MAX_AGE_S",
+    "GoalCancel",
+    "GoalCommand",
+    "GoalFeedback",
     "GraspState",
     "JointCommand",
     "JointState",
@@ -107,7 +118,7 @@ REASONS: tuple[str, ...] = (
     "unknown_joint",  # joint name not in JOINT_NAMES
     "duplicate_joint",  # the same joint twice in one message
     "not_unit_quaternion",  # |q| differs from 1 by more than QUATERNION_NORM_TOLERANCE
-    "unknown_state",  # status state not in STATES
+    "unknown_state",  # status state not in STATES (or goal state not in GOAL_STATES)
     "bad_name",  # empty/too long/wildcard component or source name
     "too_deep",  # nesting beyond what the parser's recursion allows
     "decode_error",  # any other exception while parsing (a bug in a parser, never a crash)
@@ -337,6 +348,102 @@ class GraspState(msgspec.Struct, kw_only=True):
         _stamp(self.stamp)
 
 
+#: Frames of a goal's target: the palm frame G, or relative to the pose it starts from.
+GOAL_FRAMES: tuple[str, ...] = ("palm", "relative")
+#: A goal's states on ``state/goal``, in the order they can follow each other.
+GOAL_STATES: tuple[str, ...] = ("accepted", "active", "succeeded", "aborted", "canceled")
+MAX_GOAL_OFFSET_M = 0.05  # [m] per component, a relative goal's centre offset
+MAX_GOAL_TOLERANCE_M = 0.01  # [m] a goal's position tolerance
+
+
+class GoalCommand(msgspec.Struct, kw_only=True):
+    """A goal for the planner (``cmd/goal``): orientation and/or centre, tolerances, frame.
+
+    ``orientation`` a unit quaternion x-y-z-w, ``position`` [m] in G (``frame`` ``palm``)
+    or an offset in G from the current centre (``relative``, where ``orientation`` is a
+    rotation in G applied to the current one); at least one of the two. ``tolerance_rad``
+    in (0, π], ``tolerance_m`` in (0, :data:`MAX_GOAL_TOLERANCE_M`]; ``final_mode`` the
+    configuration to end in (default: the one in force when the goal starts). A new goal
+    pre-empts the one running.
+    """
+
+    id: str
+    orientation: list[float] | None = None
+    position: list[float] | None = None
+    frame: str = "palm"
+    tolerance_rad: float = math.radians(0.5)
+    tolerance_m: float = 1e-3
+    final_mode: str | None = None
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        _name("id", self.id)
+        _stamp(self.stamp)
+        if self.orientation is None and self.position is None:
+            raise ValidationError("schema", "a goal needs an orientation, a position or both")
+        if self.frame not in GOAL_FRAMES:
+            raise ValidationError("schema", f"frame {self.frame!r}: one of {GOAL_FRAMES}")
+        if self.orientation is not None:
+            _vector("orientation", self.orientation, 4)
+            norm = math.sqrt(sum(q * q for q in self.orientation))
+            if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+                raise ValidationError("not_unit_quaternion", f"|orientation| = {norm:.6g}")
+        if self.position is not None:
+            _vector("position", self.position, 3)
+            bound = MAX_GOAL_OFFSET_M if self.frame == "relative" else MAX_OBJECT_POSITION_M
+            if any(abs(x) > bound for x in self.position):
+                raise ValidationError("out_of_range", f"position {self.position} m > {bound:g}")
+        _finite("tolerances", [self.tolerance_rad, self.tolerance_m])
+        if not 0.0 < self.tolerance_rad <= math.pi:
+            raise ValidationError("out_of_range", f"tolerance_rad {self.tolerance_rad:g}")
+        if not 0.0 < self.tolerance_m <= MAX_GOAL_TOLERANCE_M:
+            raise ValidationError("out_of_range", f"tolerance_m {self.tolerance_m:g}")
+        if self.final_mode is not None and self.final_mode not in MODES:
+            raise ValidationError("unknown_mode", f"final_mode {self.final_mode!r}")
+
+
+class GoalCancel(msgspec.Struct, kw_only=True):
+    """Cancel a goal (``cmd/goal_cancel``): the one named ``id``, or (None) whichever runs."""
+
+    id: str | None = None
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        if self.id is not None:
+            _name("id", self.id)
+        _stamp(self.stamp)
+
+
+class GoalFeedback(msgspec.Struct, kw_only=True):
+    """Where a goal stands (``state/goal``, planner → all, 10 Hz while it runs).
+
+    ``state`` in :data:`GOAL_STATES`; ``reason`` why it ended (``bad_goal`` when the goal
+    itself was refused); ``plan`` the segments of the latest (re-)plan, the first the one
+    running (``running``, empty when none); ``segments_done`` how many have run;
+    ``remaining_rad`` [rad] and ``remaining_m`` [m] from the estimate to the goal;
+    ``time_left_s`` the plan's predicted time left [s].
+    """
+
+    id: str
+    state: str
+    reason: str = ""
+    bad_goal: bool = False
+    plan: list[str] = msgspec.field(default_factory=list)
+    running: str = ""
+    segments_done: int = 0
+    remaining_rad: float = 0.0
+    remaining_m: float = 0.0
+    time_left_s: float = 0.0
+    stamp: float = msgspec.field(default_factory=time.time)  # [s]
+
+    def __post_init__(self) -> None:
+        _name("id", self.id)
+        if self.state not in GOAL_STATES:
+            raise ValidationError("unknown_state", f"{self.state!r}: one of {GOAL_STATES}")
+        _finite("remaining", [self.remaining_rad, self.remaining_m, self.time_left_s])
+        _stamp(self.stamp)
+
+
 _ENCODER = msgspec.json.Encoder()
 _DECODERS: dict[type, msgspec.json.Decoder[Any]] = {}
 
@@ -433,7 +540,13 @@ class StampWindow:
 
 
 #: The default receive-side stamp check per message type (:meth:`Node.latest` applies it).
-STAMP_WINDOWS: dict[type, StampWindow] = {Twist: StampWindow(TWIST_MAX_AGE_S)}
+#: A goal or a cancel stamped longer ago than this [s] is stale (not a replayed command).
+GOAL_MAX_AGE_S = 2.0
+STAMP_WINDOWS: dict[type, StampWindow] = {
+    Twist: StampWindow(TWIST_MAX_AGE_S),
+    GoalCommand: StampWindow(GOAL_MAX_AGE_S),
+    GoalCancel: StampWindow(GOAL_MAX_AGE_S),
+}
 
 
 class RejectCounter:

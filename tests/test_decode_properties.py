@@ -25,6 +25,9 @@ from rollerctl.exceptions import ValidationError
 from rollerctl.messages import (
     MAX_FUTURE_SKEW_S,
     REASONS,
+    GoalCancel,
+    GoalCommand,
+    GoalFeedback,
     JointCommand,
     JointState,
     ModeCommand,
@@ -37,7 +40,17 @@ from rollerctl.messages import (
 from rollerctl.params import JOINT_NAMES
 from rollerctl.transport import Keys, Latest, make_config, open_session
 
-MESSAGE_TYPES = (Twist, ModeCommand, JointCommand, JointState, ObjectState, Status)
+MESSAGE_TYPES = (
+    Twist,
+    ModeCommand,
+    JointCommand,
+    JointState,
+    ObjectState,
+    Status,
+    GoalCommand,
+    GoalCancel,
+    GoalFeedback,
+)
 KEYS = Keys("test/properties")
 TYPE_OF_KEY = {
     KEYS.cmd_twist: Twist,
@@ -48,6 +61,9 @@ TYPE_OF_KEY = {
     KEYS.sim_object: ObjectState,
     KEYS.state_object_measured: ObjectState,
     KEYS.status("sim"): Status,
+    KEYS.cmd_goal: GoalCommand,
+    KEYS.cmd_goal_cancel: GoalCancel,
+    KEYS.state_goal: GoalFeedback,
 }
 FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -30,6 +30,7 @@ Public API:
   :class:`ZenohConfigError` for an unreadable config file.
 - ``Keys(prefix)``: every key expression (``cmd_twist``, ``cmd_mode``, ``cmd_joints``,
   ``state_joints``, ``state_object``, ``sim_object``, ``state_object_measured``,
+  ``state_grasp``, ``cmd_goal``, ``cmd_goal_cancel``, ``state_goal``,
   ``status(component)``, ``alive(component)``, ``status_all``, ``alive_all``).
 - ``publish(session, key, msg)`` and :class:`MessagePublisher` (``.put(msg)``): encode
   and send with encoding ``application/json``.

@@ -24,6 +24,9 @@ class Keys:
         self.sim_object = f"{prefix}/sim/object"
         self.state_object_measured = f"{prefix}/state/object_measured"
         self.state_grasp = f"{prefix}/state/grasp"
+        self.cmd_goal = f"{prefix}/cmd/goal"
+        self.cmd_goal_cancel = f"{prefix}/cmd/goal_cancel"
+        self.state_goal = f"{prefix}/state/goal"
         self.status_all = f"{prefix}/status/*"
         self.alive_all = f"{prefix}/alive/*"
 
