@@ -147,7 +147,7 @@ def test_plan_composes_to_the_goal(planner, name, goal):
             visits[-1][1] += 1
     for before, visit, after in zip(visits, visits[1:], visits[2:], strict=False):
         assert not (before[0] == after[0] and visit[1] == 0), "an idle A → B → A detour"
-    assert planning_s < 0.2, f"planning took {planning_s * 1e3:.0f} ms"
+    assert planning_s < 0.5, f"planning took {planning_s * 1e3:.0f} ms"  # 1–30 ms alone
 
 
 def test_plans_of_the_axes_are_the_expected_routes(planner):
@@ -390,3 +390,30 @@ def test_stopped_goal_ends_with_zero_twist_and_its_reason(planner):
     stopped = executor.stop(ExecutionState.CANCELED, "canceled")
     assert stopped.state is ExecutionState.CANCELED and not stopped.twist_G.any()
     assert executor.step(plant.observe()) is stopped
+
+
+class _TiltingPlant(_ModelPlant):
+    """The model plant, but every transition into VVV also tilts the ball 0.7° about Y."""
+
+    def apply(self, twist_G: np.ndarray, mode: str, dt_s: float) -> None:
+        before = self.active
+        super().apply(twist_G, mode, dt_s)
+        if before != self.active == "VVV":
+            self.pose_G = pin.SE3(
+                rotation_about(AXES_G["RY"], 0.7 * DEG) @ self.pose_G.rotation,
+                self.pose_G.translation,
+            )
+
+
+def test_a_residual_that_needs_a_round_trip_ends_the_goal_at_the_floor(planner):
+    """0.7° left after → VVV (tolerance 0.5°): succeeded within 1°, no R_Z-R_X-R_Z chase."""
+    goal = OrientationGoal.rotate(AXES_G["RX"], math.pi / 2)
+    executor = GoalExecutor(planner, goal)
+    out = _drive(executor, _TiltingPlant(planner), 60.0)
+    assert out.state is ExecutionState.SUCCEEDED and "within 1°" in out.reason
+    assert goal.tolerance_rad < out.remaining_rad <= 1.0 * DEG
+    assert out.plan.segments == ()
+    chasing = GoalExecutor(planner, goal, ExecutorSettings(round_trip_floor_rad=0.0))
+    chased = _drive(chasing, _TiltingPlant(planner), 60.0)
+    assert len(chasing.done) > len(executor.done)  # without the floor: a correction visit
+    assert chased.state is not ExecutionState.SUCCEEDED or "within" not in chased.reason

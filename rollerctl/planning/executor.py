@@ -114,6 +114,9 @@ class ExecutorSettings:
     stall_s: float = 1.5  # a motion aborts when its rest has not shrunk for this long ...
     stall_rad: float = math.radians(0.5)  # ... by this much (a motion)
     stall_m: float = 5e-4  # ... by this much (a centre move)
+    #: A re-plan in the final configuration within this of the goal [rad] that needs a
+    #: transition succeeds instead (:meth:`GoalExecutor._at_the_floor`).
+    round_trip_floor_rad: float = math.radians(1.0)
     #: A goal aborts after this many segments (a plan has at most 7: the rest is room for
     #: corrections of what the estimate sees after it).
     max_segments: int = 24
@@ -259,7 +262,32 @@ class GoalExecutor:
         self._best_rest = math.inf
         if not self.plan.segments:
             return self._end(obs, ExecutionState.SUCCEEDED, "goal reached")
+        if self._at_the_floor(obs):
+            self.plan = Plan((), obs.active, 0.0, self._remaining_rad(obs))
+            floor = math.degrees(self.settings.round_trip_floor_rad)
+            reason = f"goal reached within {floor:g}° (the rest needs a transition round trip)"
+            return self._end(obs, ExecutionState.SUCCEEDED, reason)
         return self._output(obs, np.zeros(6))
+
+    def _at_the_floor(self, obs: Observation) -> bool:
+        """Whether a re-plan would only chase the transitions' own unpredicted rotation.
+
+        After some segments, in the final configuration, within ``round_trip_floor_rad`` of
+        the goal (and its centre within tolerance), a plan with a transition in it is a round
+        trip (VVV → VVH → VVV) whose side rotations, 0.05–0.4° and not repeatable at that
+        level, are the size of what it corrects: at R 20 mm such corrections looped
+        (0.78° → 0.58° → 0.78° …) until the segment limit, and the limit fell in the middle
+        of one (62° off).
+        """
+        plan = self.plan
+        return (
+            plan is not None
+            and bool(self.done)
+            and obs.active == self.final_configuration
+            and any(isinstance(seg, Transition) for seg in plan.segments)
+            and self._remaining_rad(obs) <= self.settings.round_trip_floor_rad
+            and self._remaining_m(obs) <= getattr(self.goal, "position_tolerance_m", math.inf)
+        )
 
     def _absolute_goal(self) -> OrientationGoal:
         """The goal as resolved at the start (a relative goal does not move with the object)."""
