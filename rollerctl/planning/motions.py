@@ -26,7 +26,7 @@ CENTRE_SPEED_M_S = 0.01
 
 #: configuration → axis → what was measured (0.5 rad/s, nominal sphere, ground truth).
 MOTION_AXES: dict[str, dict[str, str]] = {
-    "VVV": {"RZ": "pure in Table II; ±90° to 0.1°, centre within 0.1 mm"},
+    "VVV": {"RZ": "pure in Table II; as a ±90° goal 0.45–0.51° on the truth, centre 0.2 mm"},
     "VVH": {
         "RX": "coupled with T_Z in Table II; with the centre on the X axis (WORKING_CENTRES) "
         "±90° to 0.25° (R 30 mm), centre within 0.13 mm"
@@ -48,7 +48,9 @@ WORKING_CENTRES: dict[str, tuple[str, str]] = {
 
 #: (configuration, axis) → why a plan does not use it.
 AVOIDED_MOTIONS: dict[tuple[str, str], str] = {
-    ("HHx", "RY"): "after VVV→HHx, +90° at 0.5 rad/s lost the grasp (finger 1) at 86°/28°/−28°",
+    ("HHx", "RY"): "after VVV→HHx, +90° at 0.5 rad/s turned the ball 88.6° and moved the "
+    "centre 1.8 mm along X; HHx is reached with the estimate 4.6° off and left by no allowed "
+    "transition (transitions.py)",
     ("VVx", "RZ"): "VVV's R_Z with two fingers instead of three",
     ("VVx", "RY"): "coupled with T_X (the ball rolls along the rollers)",
     ("PPx", "RX"): "the pivots' turn, undone by the transition out of PPx (transitions.py)",
