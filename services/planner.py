@@ -128,7 +128,12 @@ class GoalService:
         self.counters = {k: 0 for k in ("goals", "succeeded", "aborted", "canceled", "bad_goal")}
 
     def accept(self, msg: GoalCommand) -> list[GoalFeedback]:
-        """A new goal: the running one (if any) is pre-empted; returns the feedback to send."""
+        """A new goal: the running one (if any) is pre-empted; returns the feedback to send.
+
+        A goal with the running goal's id is its sender's re-send: ignored.
+        """
+        if self.running is not None and self.running.id == msg.id:
+            return []
         out = []
         if self.running is not None and self._is_active(self.running):
             out.append(self._stop(self.running, ExecutionState.CANCELED, f"pre-empted by {msg.id}"))

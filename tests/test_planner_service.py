@@ -47,6 +47,7 @@ def test_a_new_goal_preempts_the_running_one_and_a_cancel_stops_it(service):
     assert fb.plan == ["VVV RZ +90.0°"] and fb.running == "VVV RZ +90.0°"
     out, _ = service.step(0.1, _object(), SETTLED_VVV, None)
     assert out.twist_G[5] > 0.0  # turning about +Z
+    assert service.accept(GoalCommand(id="a", orientation=QUARTER_Z, frame="relative")) == []
     sent = service.accept(GoalCommand(id="b", orientation=QUARTER_Z, frame="relative"))
     assert [(f.id, f.state) for f in sent] == [("a", "canceled"), ("b", "accepted")]
     assert "pre-empted by b" in sent[0].reason
