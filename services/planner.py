@@ -40,6 +40,7 @@ from rollerctl.params import NOMINAL_SPHERE
 from rollerctl.planning import (
     ExecutionState,
     ExecutorOutput,
+    ExecutorSettings,
     GoalExecutor,
     Observation,
     OrientationGoal,
@@ -51,6 +52,7 @@ from rollerctl.transport.pubsub import M
 
 __all__ = [
     "COMPONENT",
+    "EXECUTOR_SETTINGS",
     "FEEDBACK_PERIOD_S",
     "MODE_RESEND_S",
     "TICK_S",
@@ -68,6 +70,11 @@ STATUS_MAX_AGE_S = 1.5  # [s] status/controller older than this is not used (3 p
 OBJECT_MAX_AGE_S = 0.2  # [s] ... nor state/object
 #: [s] without fresh inputs the goal waits at zero twist, and aborts after this long.
 INPUT_TIMEOUT_S = 2.0
+#: The executor's bounds over the wire: status/controller arrives at 2 Hz (a transition's
+#: end is seen up to 0.5 s late) and a loaded machine slows the real-time processes (a
+#: VVV → VVH predicted at 2.1 s took over 6 s at a load of 12 on 2 cores), so segments get
+#: 3 × their predicted time plus 5 s, and 3 s without progress.
+EXECUTOR_SETTINGS = ExecutorSettings(timeout_factor=3.0, timeout_margin_s=5.0, stall_s=3.0)
 log = logging.getLogger("rollerctl.planner")
 
 
@@ -139,7 +146,8 @@ class GoalService:
             out.append(self._stop(self.running, ExecutionState.CANCELED, f"pre-empted by {msg.id}"))
         self.counters["goals"] += 1
         palm = msg.frame == "palm" and msg.orientation is not None
-        self.running = _Running(msg.id, GoalExecutor(self.planner, goal_of(msg)), palm)
+        executor = GoalExecutor(self.planner, goal_of(msg), EXECUTOR_SETTINGS)
+        self.running = _Running(msg.id, executor, palm)
         self.running.announced = "accepted"
         out.append(GoalFeedback(id=msg.id, state="accepted"))
         log.info("goal %s accepted", msg.id)
