@@ -11,6 +11,8 @@ A command is *accepted* (it is executed and it feeds the 0.1 s watchdog) only if
    command becomes the owner; any other sender is rejected as ``foreign`` until the owner's
    liveliness token ``{p}/alive/controller`` goes (or, if no such token is up, until the
    owner has been silent longer than the command timeout). Each change of owner is logged.
+   This is the owner rule of :class:`rollerctl.transport.owner.SessionOwner`, which the
+   controller applies to ``state/joints`` too.
 
 Rejects are counted in the executor's :class:`rollerctl.messages.RejectCounter` (status
 counters ``rejected_incomplete``, ``rejected_foreign``, ``rejected_anonymous``) and logged
@@ -24,18 +26,14 @@ fields ``owner`` and ``owner_changes``.
 
 from __future__ import annotations
 
-import logging
-import math
-import threading
 from collections.abc import Iterable
 
 import zenoh
 
 from rollerctl.messages import JointCommand
+from rollerctl.transport.owner import SessionOwner
 
 __all__ = ["OWNER_COMPONENT", "CommandGate"]
-
-log = logging.getLogger("rollerctl.command_gate")
 
 #: The component whose liveliness token marks a commanding session alive.
 OWNER_COMPONENT = "controller"
@@ -55,11 +53,17 @@ class CommandGate:
         self.joints = frozenset(joints)
         self.timeout_s = float(timeout_s)
         self.component = component
-        self.owner = ""
-        self.owner_changes = 0
-        self._token_up = False
-        self._last_accepted_s = -math.inf
-        self._lock = threading.Lock()
+        self.ownership = SessionOwner("cmd/joints", (OWNER_COMPONENT,), timeout_s, component)
+
+    @property
+    def owner(self) -> str:
+        """Zenoh id of the commanding session ("" when none)."""
+        return self.ownership.owner
+
+    @property
+    def owner_changes(self) -> int:
+        """How many times a session became the owner."""
+        return self.ownership.owner_changes
 
     def check(self, command: JointCommand, sender: str, now_s: float) -> tuple[str, str] | None:
         """Decide on one decoded command received at ``now_s`` (monotonic).
@@ -70,38 +74,12 @@ class CommandGate:
         missing = self.joints.difference(command.name)
         if missing:
             return "incomplete", f"{len(missing)} of {len(self.joints)} joints missing"
-        if not sender:
-            return "anonymous", "no source id on the sample"
-        with self._lock:
-            if sender != self.owner:
-                silent = now_s - self._last_accepted_s > self.timeout_s
-                if self.owner and (self._token_up or not silent):
-                    return "foreign", f"from {sender[:8]}…, owner is {self.owner[:8]}…"
-                self._change_owner(sender, "first command" if not self.owner else "took over")
-            self._last_accepted_s = now_s
-        return None
+        return self.ownership.admit(sender, now_s)
 
     def on_owner_token(self, sample: zenoh.Sample) -> None:
         """Liveliness callback for ``{p}/alive/controller``: a DELETE releases the owner."""
-        self.token_changed(sample.kind == zenoh.SampleKind.PUT)
+        self.ownership.on_token(sample)
 
     def token_changed(self, up: bool) -> None:
         """The ``alive/controller`` token appeared (``up``) or went (the owner is released)."""
-        with self._lock:
-            self._token_up = up
-            if not up and self.owner:
-                self._change_owner("", f"its {OWNER_COMPONENT} token went")
-
-    def _change_owner(self, sender: str, why: str) -> None:
-        first = not self.owner and self.owner_changes == 0  # a normal start: not a warning
-        log.log(
-            logging.INFO if first else logging.WARNING,
-            "%s: owner of cmd/joints %s -> %s (%s)",
-            self.component,
-            self.owner[:8] or "none",
-            sender[:8] or "none",
-            why,
-        )
-        self.owner = sender
-        if sender:
-            self.owner_changes += 1
+        self.ownership.token_changed(OWNER_COMPONENT, up)

@@ -10,6 +10,11 @@ the network: subscribers only store their latest sample.
 iterations, the configuration and transition progress, the twist remainder and the reject
 counters. SIGTERM: the last command stops the rollers and holds the joints, then the
 liveliness token is dropped.
+
+The service follows one ``state/joints`` publisher, the session that owns the hand's
+hardware side (:class:`rollerctl.transport.owner.SessionOwner`, the sim's and the bridge's
+rule for ``cmd/joints``, with the tokens ``alive/sim`` and ``alive/bridge``): states from
+any other session are rejected (``foreign``, ``anonymous``) before the loop sees them.
 """
 
 from __future__ import annotations
@@ -43,10 +48,13 @@ from rollerctl.model import HandModel
 from rollerctl.params import NOMINAL_SPHERE
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Keys, Node, add_zenoh_arguments, config_from_args, token_up
+from rollerctl.transport.owner import SessionOwner
 
-__all__ = ["COMPONENT", "ControllerService", "build_parser", "main"]
+__all__ = ["COMPONENT", "STATE_OWNERS", "ControllerService", "build_parser", "main"]
 
 COMPONENT = "controller"
+#: The components whose session may own ``state/joints``: the hand's hardware side.
+STATE_OWNERS = ("sim", "bridge")
 log = logging.getLogger("rollerctl.controller")
 
 
@@ -131,6 +139,7 @@ class ControllerService:
             MAX_CATCH_UP_S,
             lifecycle=lifecycle,
         )
+        self.state_owner = SessionOwner("state/joints", STATE_OWNERS, args.state_timeout, COMPONENT)
         self.missed_deadlines = 0
         self._rate = (time.monotonic(), 0, 0.0)  # (window start, ticks then, rate [Hz])
 
@@ -161,6 +170,7 @@ class ControllerService:
             "rejected_incomplete": float(s.rejected_incomplete),
             "rejected_suspect_jump": float(s.rejected_suspect_jump),
             "holds": float(s.holds),
+            "state_owner_changes": float(self.state_owner.owner_changes),
             "refused_not_holding": float(s.refused_not_holding),
             "mode_changes": float(s.mode_changes),
             "last_tick_us": round(s.last_tick_us, 1),
@@ -201,7 +211,9 @@ class ControllerService:
         twist_in = node.latest(keys.cmd_twist, Twist)
         mode_in = node.latest(keys.cmd_mode, ModeCommand)
         grasp_in = node.latest(keys.cmd_grasp, GraspCommand)
-        state_in = node.latest(keys.state_joints, JointState)
+        state_in = node.latest(keys.state_joints, JointState, check=self.state_owner.check)
+        for component in STATE_OWNERS:
+            node.watch_alive(component, self.state_owner.on_token)
         pose_in = node.latest(keys.state_object_measured, ObjectState)
         cmd_pub = node.publisher(keys.cmd_joints)
         obj_pub = node.publisher(keys.state_object)

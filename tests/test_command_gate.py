@@ -1,6 +1,7 @@
-"""The sim's and the bridge's command rule, and the actuation limits, as pure functions.
+"""The owner rule, the command rule and the actuation limits, as pure functions.
 
-(Over real processes: ``tests/test_untrusted_inputs.py`` for the sim,
+The owner rule is that of ``cmd/joints`` at the sim and the bridge and of ``state/joints``
+at the controller. (Over real processes: ``tests/test_untrusted_inputs.py`` for the sim,
 ``tests/test_bridge_process.py`` for the bridge against its emulators.)
 """
 
@@ -15,6 +16,7 @@ from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM, SlewLimiter, 
 from rollerctl.command_gate import CommandGate
 from rollerctl.messages import JointCommand
 from rollerctl.params import JOINT_NAMES, limits_of
+from rollerctl.transport.owner import SessionOwner
 
 TIMEOUT_S = 0.1
 
@@ -42,7 +44,7 @@ def test_a_foreign_sender_is_refused_while_the_owner_token_is_up(caplog):
     assert gate.check(_command(), "owner", 0.0) is None
     assert gate.check(_command(), "intruder", 0.01)[0] == "foreign"
     assert gate.check(_command(), "intruder", 10.0)[0] == "foreign"  # silent owner, token up
-    with caplog.at_level(logging.WARNING, logger="rollerctl.command_gate"):
+    with caplog.at_level(logging.WARNING, logger="rollerctl.transport.owner"):
         gate.token_changed(False)  # the owner's token went: released, logged
         assert gate.owner == ""
         assert gate.check(_command(), "intruder", 10.1) is None
@@ -91,3 +93,22 @@ def test_slew_limiter_moves_targets_at_the_speed_limit():
     slew.advance(0.01)
     slew.stop()  # a hold: the goal is where the target is now
     assert slew.settled and slew.target_rad["proximal_1"] == pytest.approx(1.0 - v_max * 0.01)
+
+
+def test_the_state_owner_is_one_hardware_session_until_its_token_goes(caplog):
+    """The controller's rule for state/joints: the same owner rule, tokens alive/sim, /bridge."""
+    owner = SessionOwner("state/joints", ("sim", "bridge"), TIMEOUT_S, "test")
+    owner.token_changed("sim", True)
+    assert owner.check(None, "", 0.0)[0] == "anonymous"
+    assert owner.check(None, "sim-1", 0.0) is None
+    assert owner.check(None, "forger", 0.001)[0] == "foreign"
+    assert owner.check(None, "forger", 5.0)[0] == "foreign"  # a silent owner, its token up
+    owner.token_changed("bridge", True)  # another hardware token: the owner stays
+    assert owner.check(None, "sim-1", 5.1) is None
+    with caplog.at_level(logging.WARNING, logger="rollerctl.transport.owner"):
+        owner.token_changed("sim", False)
+        assert owner.owner == ""
+        assert owner.check(None, "bridge-1", 5.2) is None
+    assert owner.owner == "bridge-1" and owner.owner_changes == 2
+    changes = [r.message for r in caplog.records if "owner of state/joints" in r.message]
+    assert len(changes) == 3 and "(its sim token went)" in changes[1]  # sim, none, bridge

@@ -3,9 +3,10 @@
 Each test is one attack of issue 10 by a second client on the same keys (loopback, free port,
 multicast off): foreign complete joint commands while the controller owns the hand, a second
 controller, deep nesting and bad stamps, empty and partial joint commands after the
-controller is killed, and a forged "crush" command from the owner itself. The figures (ball
-displacement, rejects, owner changes) are printed (``pytest -s``) and listed in
-``docs/protocol.md``.
+controller is killed, a forged "crush" command from the owner itself, forged partial and
+forged complete joint states (one that turns the estimate, one that moves the ball), and a
+sim replaced under a running controller. The figures (ball displacement, estimate error,
+rejects, owner changes) are printed (``pytest -s``) and listed in ``docs/protocol.md``.
 """
 
 from __future__ import annotations
@@ -21,12 +22,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zenoh
+from scipy.spatial.transform import Rotation
 
 from rollerctl.commands.demo import Processes, free_port
-from rollerctl.messages import JointCommand, JointState, ObjectState, Status, Twist
+from rollerctl.messages import JointCommand, JointState, ObjectState, Status, Twist, encode
 from rollerctl.params import JOINT_NAMES
 from rollerctl.transport import (
     Keys,
+    Latest,
     LatestByKey,
     MessagePublisher,
     make_config,
@@ -82,6 +86,12 @@ class Hand:
         self.session.close()
         self.procs.__exit__(None, None, None)
 
+    def __enter__(self) -> Hand:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 def command(**overrides: tuple[float, float, float]) -> JointCommand:
     """A complete joint command, every joint at 0 unless overridden (position, velocity, effort)."""
@@ -106,11 +116,8 @@ def flood(publish, period_s: float, duration_s: float) -> int:
 
 @pytest.fixture(scope="module")
 def hand(tmp_path_factory) -> Iterator[Hand]:
-    system = Hand(tmp_path_factory.mktemp("untrusted"))
-    try:
+    with Hand(tmp_path_factory.mktemp("untrusted")) as system:
         yield system
-    finally:
-        system.close()
 
 
 def test_foreign_joint_commands_are_refused_while_the_controller_owns_the_hand(hand):
@@ -260,31 +267,225 @@ def _angle_between(q1, q2) -> float:
     return 2.0 * math.acos(min(1.0, abs(float(np.dot(q1, q2)))))
 
 
-def test_a_forged_partial_joint_state_is_rejected_and_never_becomes_a_command(tmp_path):
-    """Three proximals at −0.5 rad, effort 0, at ~1 kHz on state/joints: counted, ball held.
+def test_a_forged_partial_joint_state_is_rejected_and_never_becomes_a_command(forged_hand):
+    """Three proximals at −0.5 rad, effort 0, at ~1 kHz on state/joints: refused, ball held.
 
-    Before: the tick failed on the missing joints and its hold command was built from that
-    same message (proximals sent open with effort 0): the ball fell 81 mm while status said ok.
+    From the forger's own session it is ``foreign``. With the sim's source id copied into it
+    (source info is not authentication) it passes the owner rule and the controller rejects
+    it as ``incomplete``. Before: the tick failed on the missing joints and its hold command
+    was built from that same message (proximals sent open with effort 0): the ball fell 81 mm
+    while status said ok.
     """
-    hand = Hand(tmp_path)
+    hand = forged_hand
+    own = str(hand.session.info.zid())
+    copied: list[zenoh.EntityGlobalId] = []
+
+    def steal(sample: zenoh.Sample) -> None:
+        info = sample.source_info
+        if not copied and info is not None and str(info.source_id.zid) != own:
+            copied.append(info.source_id)
+
+    thief = hand.session.declare_subscriber(hand.keys.state_joints, steal)
+    before = hand.counters("controller")
+    ball0 = hand.ball()
+    fake = JointState(
+        name=["proximal_1", "proximal_2", "proximal_3"],
+        position=[-0.5, -0.5, -0.5],
+        velocity=[0.0] * 3,
+        effort=[0.0] * 3,
+    )
+    forged = MessagePublisher(hand.session, hand.keys.state_joints)
+    sent = flood(lambda: forged.put(fake), 0.001, 1.0)
+    thief.undeclare()
+    assert copied, "no state/joints from the sim"
+    sequence = iter(range(1 << 30, 1 << 31))  # above the sim's own (a u32)
+
+    def put_as_the_sim() -> None:
+        hand.session.put(
+            hand.keys.state_joints,
+            encode(fake),
+            encoding=zenoh.Encoding.APPLICATION_JSON,
+            source_info=zenoh.SourceInfo(copied[0], next(sequence)),
+        )
+
+    sent_as_sim = flood(put_as_the_sim, 0.001, 1.0)
+    moved_mm = 1e3 * np.linalg.norm(hand.ball() - ball0)
+    after = hand.counters("controller")
+    foreign, incomplete = (
+        after.get(k, 0) - before.get(k, 0) for k in ("rejected_foreign", "rejected_incomplete")
+    )
+    print(
+        f"forged partial state/joints: {sent} sent, {foreign:.0f} refused as foreign; "
+        f"{sent_as_sim} with the sim's source id, {incomplete:.0f} ticks rejected as "
+        f"incomplete; ball moved {moved_mm:.2f} mm"
+    )
+    assert foreign >= 0.9 * sent
+    assert incomplete > 0
+    assert moved_mm < 2.0
+    assert hand.ball()[2] > 0.08  # still where the grasp holds it (0.09 m)
+
+
+class StateForger:
+    """A second session on the hand's prefix forging complete ``state/joints`` at ~1 kHz.
+
+    It follows the sim's ``state/joints`` (its own samples told apart by source info) and
+    republishes the latest one forged: position = real + bias (ramped in at 0.3 rad/s, far
+    below every joint's speed limit) + rate × time since the real sample arrived, velocity =
+    real + rate. Complete, within the protocol's bounds and within the controller's jump
+    check: only the owner of ``state/joints`` tells it apart.
+    """
+
+    RAMP_RAD_S = 0.3
+
+    def __init__(
+        self, hand: Hand, rate_rad_s: dict[str, float], bias_rad: dict[str, float]
+    ) -> None:
+        self.rate_rad_s, self.bias_rad = rate_rad_s, bias_rad
+        self.session = open_session(make_config(connect=[hand.endpoint]))
+        me = str(self.session.info.zid())
+        self.real = Latest(JointState, check=lambda _m, who, _t: ("own", "") if who == me else None)
+        self.session.declare_subscriber(hand.keys.state_joints, self.real)
+        self.estimate = Latest(ObjectState)
+        self.session.declare_subscriber(hand.keys.state_object, self.estimate)
+        self.forged = MessagePublisher(self.session, hand.keys.state_joints)
+        assert self.forged.wait_matching(5.0)
+        assert self.real.wait(5.0) is not None and self.estimate.wait(5.0) is not None
+
+    def run(self, duration_s: float) -> int:
+        """Forge for ``duration_s`` [s] at ~1 kHz; the number of states sent."""
+        t0 = time.monotonic()
+
+        def put() -> None:
+            state, received_s = self.real.get_with_time()
+            now = time.monotonic()
+            ramp = self.RAMP_RAD_S * (now - t0)
+            position, velocity = [], []
+            for name, (q, qd, _) in state.as_dict().items():
+                bias = float(np.clip(self.bias_rad.get(name, 0.0), -ramp, ramp))
+                rate = self.rate_rad_s.get(name, 0.0)
+                position.append(q + bias + rate * (now - received_s))
+                velocity.append(qd + rate)
+            self.forged.put(
+                JointState(
+                    name=state.name, position=position, velocity=velocity, effort=state.effort
+                )
+            )
+
+        return flood(put, 0.001, duration_s)
+
+    def close(self) -> None:
+        """Close the forger's session."""
+        self.session.close()
+
+
+def _rotation(q_xyzw) -> Rotation:
+    return Rotation.from_quat(np.asarray(q_xyzw, dtype=float))
+
+
+def _forge_and_measure(
+    hand: Hand, rate_rad_s: dict[str, float], bias_rad: dict[str, float], duration_s: float
+) -> dict[str, float]:
+    """Forge complete states for ``duration_s``: what the ball and the estimate did, counters."""
+    refused_before = hand.counters("controller").get("rejected_foreign", 0.0)
+    forger = StateForger(hand, rate_rad_s, bias_rad)
     try:
-        before = hand.ball()
-        forged = MessagePublisher(hand.session, hand.keys.state_joints)
-        fake = JointState(
-            name=["proximal_1", "proximal_2", "proximal_3"],
-            position=[-0.5, -0.5, -0.5],
-            velocity=[0.0] * 3,
-            effort=[0.0] * 3,
-        )
-        sent = flood(lambda: forged.put(fake), 0.001, 1.0)
-        moved_mm = 1e3 * np.linalg.norm(hand.ball() - before)
-        counters = hand.counters("controller")
-        print(
-            f"forged partial state/joints: {sent} sent, "
-            f"{counters.get('rejected_incomplete')} rejected, ball moved {moved_mm:.2f} mm"
-        )
-        assert counters.get("rejected_incomplete", 0) > 0
-        assert moved_mm < 2.0
-        assert hand.ball()[2] > 0.05  # still in the hand
+        ball0, truth0 = hand.ball(), _rotation(hand.truth.get().orientation)
+        estimate0 = _rotation(forger.estimate.get().orientation)
+        sent = forger.run(duration_s)
+        time.sleep(0.2)
+        truth1 = _rotation(hand.truth.get().orientation)
+        estimate1 = _rotation(forger.estimate.get().orientation)
     finally:
-        hand.close()
+        forger.close()
+    turned_truth = truth0.inv() * truth1
+    turned_estimate = estimate0.inv() * estimate1
+    counters = hand.counters("controller")
+    return {
+        "sent": sent,
+        "ball_moved_mm": 1e3 * float(np.linalg.norm(hand.ball() - ball0)),
+        "ball_turned_deg": math.degrees(turned_truth.magnitude()),
+        "estimate_error_deg": math.degrees((turned_estimate * turned_truth.inv()).magnitude()),
+        "rejected_foreign": counters.get("rejected_foreign", 0.0) - refused_before,
+        "state_owner_changes": counters.get("state_owner_changes", -1.0),
+        "fault": float("fault" in hand.status.snapshot()[hand.keys.status("controller")][0].state),
+    }
+
+
+def _report(label: str, figures: dict[str, float]) -> None:
+    print(f"{label}: " + ", ".join(f"{k} {v:.2f}" for k, v in figures.items()))
+
+
+def _assert_refused(hand: Hand, figures: dict[str, float]) -> None:
+    """Every forged state refused as foreign, the sim the one owner, refusals rate-limited."""
+    assert figures["rejected_foreign"] >= 0.9 * figures["sent"]
+    assert figures["state_owner_changes"] == 1  # the sim, and nobody else
+    assert figures["fault"] == 0.0
+    log = (hand.procs.out / "controller.log").read_text()
+    assert log.count("owner of state/joints") == 1  # the sim's first state
+    assert 1 <= log.count("(foreign:") <= 8  # rate-limited: ~one line per second
+
+
+@pytest.fixture(scope="module")
+def forged_hand(tmp_path_factory) -> Iterator[Hand]:
+    """Sim + controller for the forged complete states (the estimate attack leaves the ball)."""
+    with Hand(tmp_path_factory.mktemp("forged")) as system:
+        yield system
+
+
+def test_a_forged_complete_state_does_not_turn_the_estimate(forged_hand):
+    """Rollers forged turning at 3 rad/s (a plausible R_Z) from another session: refused.
+
+    Before: accepted (complete, within the velocity limits); the estimate turned 66–99° in
+    1.5 s while the ball stood still.
+    """
+    rollers = {name: 3.0 for name in ROLLERS}
+    figures = _forge_and_measure(forged_hand, rollers, {}, duration_s=1.5)
+    _report("forged complete state/joints, rollers at 3 rad/s", figures)
+    assert figures["estimate_error_deg"] < 2.0
+    assert figures["ball_moved_mm"] < 2.0
+    _assert_refused(forged_hand, figures)
+
+
+def test_a_forged_complete_state_does_not_move_the_ball(forged_hand):
+    """Every pivot forged 0.2 rad off (ramped in at 0.3 rad/s) from another session: refused.
+
+    Before: accepted; the controller drove the hand on the false geometry, the ball moved
+    21 mm (turned 60°, 21 mm lower) and the grasp faulted.
+    """
+    pivots = {f"pivot_{i}": 0.2 for i in (1, 2, 3)}
+    figures = _forge_and_measure(forged_hand, {}, pivots, duration_s=2.0)
+    _report("forged complete state/joints, pivots 0.2 rad off", figures)
+    assert figures["ball_moved_mm"] < 2.0
+    assert figures["estimate_error_deg"] < 2.0
+    assert forged_hand.ball()[2] > 0.08  # where the grasp holds it (0.09 m)
+    _assert_refused(forged_hand, figures)
+
+
+def test_a_replaced_sim_becomes_the_owner_of_state_joints(tmp_path):
+    """The sim stopped under a running controller and another started: its states are followed.
+
+    The old sim's ``alive/sim`` token going releases the owner of ``state/joints``; the new
+    sim's first state makes it the owner (logged), and the controller commands it again.
+    """
+    with Hand(tmp_path) as hand:
+        old = hand.procs.procs["sim"]
+        old.send_signal(signal.SIGTERM)
+        assert old.wait(timeout=10.0) == 0
+        with open(hand.procs.out / "sim2.log", "w") as log:
+            hand.procs.procs["sim"] = subprocess.Popen(
+                hand.procs.commands["sim"], stdout=log, stderr=subprocess.STDOUT
+            )
+        wait_alive(hand.session, hand.keys, ["sim"], timeout_s=60.0)
+        deadline = time.monotonic() + 15.0
+        while hand.counters("sim").get("cmd_applied", 0) < 50:
+            assert time.monotonic() < deadline, "the controller never commanded the new sim"
+        counters = hand.counters("controller")
+    changes = (hand.procs.out / "controller.log").read_text()
+    print(
+        f"sim replaced: state_owner_changes {counters.get('state_owner_changes')}, "
+        f"rejected_foreign {counters.get('rejected_foreign', 0)}"
+    )
+    assert counters.get("state_owner_changes") == 2
+    assert counters.get("rejected_foreign", 0) == 0
+    assert changes.count("owner of state/joints") == 3  # old sim, released, new sim
+    assert "(its sim token went)" in changes
