@@ -2,7 +2,7 @@
 # Install rollerctl as systemd services on the robot computer (run as root from the repo).
 #
 #   sudo deploy/install.sh                 # user, venv + wheel, configs, udev rule, units (enabled)
-#   sudo deploy/install.sh --lan           # the same, Zenoh hub from hub-lan.json5 (TLS+ACL)
+#   sudo deploy/install.sh --lan           # the same, plus rollerctl-hub (hub-lan.json5: TLS+ACL)
 #   sudo deploy/install.sh --sim           # also the sim extra (PyBullet), for rollerctl-sim
 #   deploy/install.sh --wheel dist/rollerctl-*.whl   # install this wheel (default: build one)
 #   deploy/install.sh --root /tmp/stage    # into a staging root: no user, udev or systemctl
@@ -93,12 +93,19 @@ fi
 say "configuration in $ETC"
 install -d -m 0750 "$ETC" "$ETC/zenoh"
 install_config "$REPO/deploy/bridge.toml" "$ETC/bridge.toml"
+# one file per role (the units name them): bridge.json5, sim.json5, controller.json5, and
+# peer.json5 for the CLI tools; router.json5 for rollerctl-hub (LAN only)
 if [[ $LAN -eq 1 ]]; then
-  install_config "$REPO/deploy/zenoh/hub-lan.json5" "$ETC/zenoh/hub.json5"
+  install_config "$REPO/deploy/zenoh/hub-lan.json5" "$ETC/zenoh/router.json5"
+  install_config "$REPO/deploy/zenoh/bridge-lan.json5" "$ETC/zenoh/bridge.json5"
+  install_config "$REPO/deploy/zenoh/sim-lan.json5" "$ETC/zenoh/sim.json5"
+  install_config "$REPO/deploy/zenoh/local-lan.json5" "$ETC/zenoh/controller.json5"
   install_config "$REPO/deploy/zenoh/local-lan.json5" "$ETC/zenoh/peer.json5"
   say "LAN: put the TLS files in $ETC/tls and the credentials in $ETC/zenoh-credentials.txt"
 else
-  install_config "$REPO/deploy/zenoh/hub.json5" "$ETC/zenoh/hub.json5"
+  install_config "$REPO/deploy/zenoh/hub.json5" "$ETC/zenoh/bridge.json5"
+  install_config "$REPO/deploy/zenoh/hub.json5" "$ETC/zenoh/sim.json5"
+  install_config "$REPO/deploy/zenoh/peer.json5" "$ETC/zenoh/controller.json5"
   install_config "$REPO/deploy/zenoh/peer.json5" "$ETC/zenoh/peer.json5"
 fi
 
@@ -114,6 +121,7 @@ if [[ $STAGED -eq 0 ]]; then
   udevadm control --reload-rules && udevadm trigger --subsystem-match=tty || true
   systemctl daemon-reload
   systemctl enable rollerctl-bridge.service rollerctl-controller.service
+  if [[ $LAN -eq 1 ]]; then systemctl enable rollerctl-hub.service; fi
   say "done: systemctl start rollerctl-bridge rollerctl-controller; journalctl -fu rollerctl-bridge"
 else
   say "staged into $ROOT (no user, udev or systemctl changes)"

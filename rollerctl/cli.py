@@ -24,6 +24,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "rollerctl.services.bridge",
         "hardware bridge: Dynamixel bus + roller/pivot microcontroller",
     ),
+    "hub": (
+        "rollerctl.commands.hub",
+        "a Zenoh router holding no keys: the LAN hub (docs/deploy.md)",
+    ),
     "twist": ("rollerctl.commands.twist", "publish a desired object twist for a duration"),
     "mode": (
         "rollerctl.commands.mode",

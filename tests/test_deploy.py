@@ -16,6 +16,7 @@ import json
 import shutil
 import socket
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -83,10 +84,16 @@ class _Collector:
     def __init__(self) -> None:
         self.lock = threading.Lock()
         self.payloads: list[bytes] = []
+        self.keys: set[str] = set()
 
     def __call__(self, sample: zenoh.Sample) -> None:
         with self.lock:
             self.payloads.append(sample.payload.to_bytes())
+            self.keys.add(str(sample.key_expr))
+
+    def keys_seen(self, key: str) -> bool:
+        with self.lock:
+            return key in self.keys
 
     def count(self, payload: bytes) -> int:
         with self.lock:
@@ -160,7 +167,7 @@ def test_lan_access_control_refuses_unauthorised_commands(tmp_path, link):
     credentials = tmp_path / "zenoh-credentials.txt"
     credentials.write_text(
         "rollerctl-controller:pw-controller\nrollerctl-operator:pw-operator\n"
-        "rollerctl-guest:pw-guest\n"
+        "rollerctl-guest:pw-guest\nrollerctl-bridge:pw-bridge\n"
     )
     local = f"tcp/127.0.0.1:{_free_port()}"
     hub_config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / "hub-lan.json5"))
@@ -192,10 +199,11 @@ def test_lan_access_control_refuses_unauthorised_commands(tmp_path, link):
     hub_config.insert_json5("listen/endpoints", json.dumps(listen))
     sessions: list[zenoh.Session] = []
     try:
-        hub = zenoh.open(hub_config)  # the bridge's session on the robot
-        sessions.append(hub)
+        sessions.append(zenoh.open(hub_config))  # the hub (rollerctl hub: no keys)
+        bridge = _session("bridge-lan.json5", local, "rollerctl-bridge", "pw-bridge")
+        sessions.append(bridge)
         joints_at_bridge = _Collector()
-        hub.declare_subscriber("rollerctl/hand0/cmd/joints", joints_at_bridge)
+        bridge.declare_subscriber("rollerctl/hand0/cmd/joints", joints_at_bridge)
         controller = _session("local-lan.json5", local, "rollerctl-controller", "pw-controller")
         sessions.append(controller)
         twists_at_controller = _Collector()
@@ -226,7 +234,7 @@ def test_lan_access_control_refuses_unauthorised_commands(tmp_path, link):
         def round_trip() -> bool:
             controller.put("rollerctl/hand0/cmd/joints", b"controller")
             operator.put("rollerctl/hand0/cmd/twist", b"operator")
-            hub.put("rollerctl/hand0/state/joints", b"state")
+            bridge.put("rollerctl/hand0/state/joints", b"state")
             return (
                 joints_at_bridge.count(b"controller") > 0
                 and twists_at_controller.count(b"operator") > 0
@@ -257,7 +265,10 @@ P = "rollerctl/hand0"
 ROLES: dict[str, tuple[set[str], set[str]]] = {
     "guest": (set(), set()),  # any authenticated user: an observer
     "operator": ({"cmd/twist", "cmd/mode"}, set()),
-    "controller": ({"cmd/joints", "state/object", "status/controller"}, {"controller"}),
+    "controller": (
+        {"cmd/joints", "state/object", "state/grasp", "status/controller"},
+        {"controller"},
+    ),
     "bridge": ({"state/joints", "status/bridge"}, {"bridge"}),
     "sim": ({"state/joints", "sim/object", "status/sim"}, {"sim"}),
 }
@@ -267,6 +278,7 @@ PUT_KEYS = (
     "cmd/joints",
     "state/joints",
     "state/object",
+    "state/grasp",
     "sim/object",
     "state/object_measured",
     "status/controller",
@@ -447,7 +459,10 @@ def test_install_script_stages_files_and_keeps_edited_configs(tmp_path):
         "etc/systemd/system/rollerctl-sim.service",
         "etc/udev/rules.d/99-rollerctl.rules",
         "etc/rollerctl/bridge.toml",
-        "etc/rollerctl/zenoh/hub.json5",
+        "etc/systemd/system/rollerctl-hub.service",
+        "etc/rollerctl/zenoh/bridge.json5",
+        "etc/rollerctl/zenoh/sim.json5",
+        "etc/rollerctl/zenoh/controller.json5",
         "etc/rollerctl/zenoh/peer.json5",
         "opt/rollerctl/docs/deploy.md",
     ):
@@ -468,3 +483,181 @@ def test_udev_rule_names_the_ports_of_the_example_config():
         assert f'SYMLINK+="{name}"' in rule
         assert f'"/dev/{name}"' in config
     assert 'ATTR{latency_timer}="1"' in rule
+
+
+def _config_file(path: Path, shipped: str, **json5: str) -> Path:
+    """A shipped Zenoh config with some keys replaced (``a__b`` = ``a/b``), written to ``path``."""
+    config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / shipped))
+    for key, value in json5.items():
+        config.insert_json5(key.replace("__", "/"), value)
+    path.write_text(str(config))
+    return path
+
+
+def test_the_lan_hub_is_its_own_process_and_the_hand_runs_through_its_rules(tmp_path):
+    """`rollerctl hub` (hub-lan.json5) and a `rollerctl controller` client, as processes.
+
+    The hub holds no keys, so every process of the hand is a client bound by its role's
+    rules, the bridge and the sim included (a hub that were the bridge's own session would
+    not be). A hardware client (user rollerctl-sim) publishes state/joints and holds
+    alive/sim; the controller's every publication reaches an observer, the sim's cmd/joints
+    does not, and the controller follows the sim's session.
+    """
+    from rollerctl.configurations import nominal_grasp
+    from rollerctl.messages import JointState
+    from rollerctl.params import JOINT_NAMES
+
+    roles = ("controller", "sim", "witness")
+    credentials = tmp_path / "zenoh-credentials.txt"
+    credentials.write_text("".join(f"rollerctl-{r}:pw-{r}\n" for r in roles))
+    local = f"tcp/127.0.0.1:{_free_port()}"
+    hub_file = _config_file(
+        tmp_path / "hub.json5",
+        "hub-lan.json5",
+        listen__endpoints=json.dumps([local]),
+        transport__auth__usrpwd__dictionary_file=json.dumps(str(credentials)),
+    )
+    controller_file = _config_file(
+        tmp_path / "controller.json5",
+        "local-lan.json5",
+        connect__endpoints=json.dumps([local]),
+        transport__auth__usrpwd__password=json.dumps("pw-controller"),
+    )
+    rollerctl = [sys.executable, "-m", "rollerctl.cli"]
+    logs = {name: open(tmp_path / f"{name}.log", "w") for name in ("hub", "controller")}
+    procs = {
+        "hub": subprocess.Popen(
+            [*rollerctl, "hub", "--zenoh-config", str(hub_file)],
+            stdout=logs["hub"],
+            stderr=subprocess.STDOUT,
+        )
+    }
+    sessions: list[zenoh.Session] = []
+    try:
+        deadline = time.monotonic() + 20.0
+        while True:
+            try:
+                sim = _session("sim-lan.json5", local, "rollerctl-sim", "pw-sim")
+                break
+            except zenoh.ZError:
+                assert time.monotonic() < deadline, (tmp_path / "hub.log").read_text()
+                time.sleep(0.2)
+        sessions.append(sim)
+        witness = _session("local-lan.json5", local, "rollerctl-witness", "pw-witness")
+        sessions.append(witness)
+        samples = _Collector()
+        witness.declare_subscriber(f"{P}/**", samples)
+        tokens = _Tokens()
+        witness.liveliness().declare_subscriber(f"{P}/alive/*", tokens, history=True)
+        token = sim.liveliness().declare_token(f"{P}/alive/sim")
+        state = MessagePublisher(sim, f"{P}/state/joints")
+        q = nominal_grasp("VVV").q_by_name
+        stop = threading.Event()
+
+        def publish_state() -> None:
+            while not stop.wait(0.005):
+                state.put(
+                    JointState(
+                        name=list(JOINT_NAMES),
+                        position=[q[n] for n in JOINT_NAMES],
+                        velocity=[0.0] * 9,
+                        effort=[0.0] * 9,
+                    )
+                )
+                sim.put(f"{P}/cmd/joints", b"sim|cmd/joints")
+
+        publisher = threading.Thread(target=publish_state, daemon=True)
+        publisher.start()
+        procs["controller"] = subprocess.Popen(
+            [*rollerctl, "controller", "--zenoh-config", str(controller_file)],
+            stdout=logs["controller"],
+            stderr=subprocess.STDOUT,
+        )
+        wanted = ("cmd/joints", "state/object", "state/grasp", "status/controller")
+        deadline = time.monotonic() + 30.0
+        while not all(samples.keys_seen(f"{P}/{k}") for k in wanted):
+            assert procs["controller"].poll() is None, (tmp_path / "controller.log").read_text()
+            assert time.monotonic() < deadline, f"seen {sorted(samples.keys)}"
+            time.sleep(0.1)
+        stop.set()
+        publisher.join(1.0)
+        token.undeclare()
+        assert samples.count(b"sim|cmd/joints") == 0  # the sim's row binds the sim
+        with tokens.lock:
+            assert f"{P}/alive/controller" in tokens.ever
+    finally:
+        stop_all = [p for p in procs.values() if p.poll() is None]
+        for proc in stop_all:
+            proc.terminate()
+        for proc in stop_all:
+            proc.wait(timeout=10.0)
+        for session in reversed(sessions):
+            session.close()
+        for log in logs.values():
+            log.close()
+    log = (tmp_path / "controller.log").read_text()
+    assert "owner of state/joints none -> " in log
+    assert procs["hub"].returncode == 0
+
+
+def test_lan_install_makes_every_process_of_the_hand_a_client_with_its_role(tmp_path):
+    """install.sh --lan: the hub unit runs the router; bridge, sim, controller are its clients.
+
+    Each unit names its role's file, and that file is a client config carrying the role's
+    user, so the hub's access control binds every process of the hand (none is the router).
+    """
+    stage = tmp_path / "stage"
+    result = subprocess.run(
+        ["bash", str(DEPLOY / "install.sh"), "--lan", "--root", str(stage), "--no-venv"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    units = stage / "etc/systemd/system"
+    zenoh_dir = stage / "etc/rollerctl/zenoh"
+    expected = {"hub": "router", "bridge": "bridge", "sim": "sim", "controller": "controller"}
+    for unit, file in expected.items():
+        text = (units / f"rollerctl-{unit}.service").read_text()
+        assert f"rollerctl {unit} " in text and f"/zenoh/{file}.json5" in text, unit
+    router = zenoh.Config.from_file(str(zenoh_dir / "router.json5"))
+    assert _get(router, "mode") == "router"
+    assert _get(router, "access_control/enabled") is True
+    for role in ("bridge", "sim", "controller"):
+        config = zenoh.Config.from_file(str(zenoh_dir / f"{role}.json5"))
+        assert _get(config, "mode") == "client", role
+        assert _get(config, "transport/auth/usrpwd/user") == f"rollerctl-{role}", role
+
+
+def test_the_routers_own_session_crosses_no_rule(tmp_path):
+    """Why the hub is a process of its own: the router's session puts what no role may.
+
+    ``rollerctl-hub`` has no row in hub-lan.json5, yet its own ``cmd/joints`` and
+    ``alive/controller`` token reach an observer: a bridge or sim that were the hub would be
+    bound by nothing.
+    """
+    credentials = tmp_path / "zenoh-credentials.txt"
+    credentials.write_text("rollerctl-witness:pw-witness\n")
+    local = f"tcp/127.0.0.1:{_free_port()}"
+    hub_config = zenoh.Config.from_file(str(DEPLOY / "zenoh" / "hub-lan.json5"))
+    hub_config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials)))
+    hub_config.insert_json5("listen/endpoints", json.dumps([local]))
+    with zenoh.open(hub_config) as hub:
+        witness = _session("local-lan.json5", local, "rollerctl-witness", "pw-witness")
+        try:
+            samples, tokens = _Collector(), _Tokens()
+            witness.declare_subscriber(f"{P}/**", samples)
+            witness.liveliness().declare_subscriber(f"{P}/alive/*", tokens, history=True)
+            token = hub.liveliness().declare_token(f"{P}/alive/controller")
+            deadline = time.monotonic() + 5.0
+            while not samples.count(b"hub") and time.monotonic() < deadline:
+                hub.put(f"{P}/cmd/joints", b"hub")
+                time.sleep(0.05)
+            time.sleep(0.2)
+            with tokens.lock:
+                seen = set(tokens.ever)
+            token.undeclare()
+        finally:
+            witness.close()
+    assert samples.count(b"hub") > 0
+    assert f"{P}/alive/controller" in seen
