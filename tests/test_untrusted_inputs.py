@@ -466,6 +466,7 @@ def test_a_replaced_sim_becomes_the_owner_of_state_joints(tmp_path):
 
     The old sim's ``alive/sim`` token going releases the owner of ``state/joints``; the new
     sim's first state makes it the owner (logged), and the controller commands it again.
+    The controller's log says when the states stopped and when they came back.
     """
     with Hand(tmp_path) as hand:
         old = hand.procs.procs["sim"]
@@ -488,4 +489,6 @@ def test_a_replaced_sim_becomes_the_owner_of_state_joints(tmp_path):
     assert counters.get("state_owner_changes") == 2
     assert counters.get("rejected_foreign", 0) == 0
     assert changes.count("owner of state/joints") == 3  # old sim, released, new sim
-    assert "(its sim token went)" in changes
+    after_stop = changes[changes.index("(its sim token went)") :]
+    # said once each way: the states stopped, and came back from the new sim
+    assert after_stop.index("state/joints stale") < after_stop.index("state/joints fresh again")
