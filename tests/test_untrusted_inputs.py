@@ -330,9 +330,10 @@ class StateForger:
 
     It follows the sim's ``state/joints`` (its own samples told apart by source info) and
     republishes the latest one forged: position = real + bias (ramped in at 0.3 rad/s, far
-    below every joint's speed limit) + rate × time since the real sample arrived, velocity =
-    real + rate. Complete, within the protocol's bounds and within the controller's jump
-    check: only the owner of ``state/joints`` tells it apart.
+    below every joint's speed limit) + rate × time since the attack began, velocity = real +
+    rate. Complete, within the protocol's bounds, and consistent with its own rates (each
+    forged state moves on from the last one within the velocity limits): only the owner of
+    ``state/joints`` tells it apart.
     """
 
     RAMP_RAD_S = 0.3
@@ -356,14 +357,14 @@ class StateForger:
         t0 = time.monotonic()
 
         def put() -> None:
-            state, received_s = self.real.get_with_time()
+            state = self.real.get()
             now = time.monotonic()
             ramp = self.RAMP_RAD_S * (now - t0)
             position, velocity = [], []
             for name, (q, qd, _) in state.as_dict().items():
                 bias = float(np.clip(self.bias_rad.get(name, 0.0), -ramp, ramp))
                 rate = self.rate_rad_s.get(name, 0.0)
-                position.append(q + bias + rate * (now - received_s))
+                position.append(q + bias + rate * (now - t0))
                 velocity.append(qd + rate)
             self.forged.put(
                 JointState(
@@ -435,7 +436,7 @@ def forged_hand(tmp_path_factory) -> Iterator[Hand]:
 def test_a_forged_complete_state_does_not_turn_the_estimate(forged_hand):
     """Rollers forged turning at 3 rad/s (a plausible R_Z) from another session: refused.
 
-    Before: accepted (complete, within the velocity limits); the estimate turned 66–99° in
+    Before: accepted (complete, within the velocity limits); the estimate turned 102–106° in
     1.5 s while the ball stood still.
     """
     rollers = {name: 3.0 for name in ROLLERS}
@@ -449,8 +450,8 @@ def test_a_forged_complete_state_does_not_turn_the_estimate(forged_hand):
 def test_a_forged_complete_state_does_not_move_the_ball(forged_hand):
     """Every pivot forged 0.2 rad off (ramped in at 0.3 rad/s) from another session: refused.
 
-    Before: accepted; the controller drove the hand on the false geometry, the ball moved
-    21 mm (turned 60°, 21 mm lower) and the grasp faulted.
+    Before: accepted; the controller drove the hand on the false geometry: the ball moved
+    4.6–21 mm and turned 19–24°.
     """
     pivots = {f"pivot_{i}": 0.2 for i in (1, 2, 3)}
     figures = _forge_and_measure(forged_hand, {}, pivots, duration_s=2.0)
