@@ -47,8 +47,14 @@ from rollerctl.messages import (
 from rollerctl.model import HandModel
 from rollerctl.params import NOMINAL_SPHERE
 from rollerctl.systemd import SystemdNotifier
-from rollerctl.transport import Keys, Node, add_zenoh_arguments, config_from_args, token_up
-from rollerctl.transport.owner import SessionOwner
+from rollerctl.transport import (
+    Keys,
+    Node,
+    SessionOwner,
+    add_zenoh_arguments,
+    config_from_args,
+    token_up,
+)
 
 __all__ = ["COMPONENT", "STATE_OWNERS", "ControllerService", "build_parser", "main"]
 

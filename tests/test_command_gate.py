@@ -16,7 +16,7 @@ from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM, SlewLimiter, 
 from rollerctl.command_gate import CommandGate
 from rollerctl.messages import JointCommand
 from rollerctl.params import JOINT_NAMES, limits_of
-from rollerctl.transport.owner import SessionOwner
+from rollerctl.transport import SessionOwner
 
 TIMEOUT_S = 0.1
 

@@ -3,7 +3,8 @@
 One module per step of the data flow: :mod:`~rollerctl.transport.config` (a session under
 the network rules), :mod:`~rollerctl.transport.keys` (where each message goes),
 :mod:`~rollerctl.transport.pubsub` (encode on put; decode, check, keep the latest on
-receive), :mod:`~rollerctl.transport.liveliness` (who is alive) and
+receive), :mod:`~rollerctl.transport.liveliness` (who is alive),
+:mod:`~rollerctl.transport.owner` (the one session a receiver follows on a key) and
 :mod:`~rollerctl.transport.node` (a service process). Everything is imported from here.
 
 Every Zenoh session of the project is configured here, obeying the network rules of
@@ -47,6 +48,8 @@ Public API:
   ``wait_alive(session, keys, components, timeout_s)`` (raises :class:`NotAliveError`) and
   ``token_up(config, key, wait_s)`` (is another process's token up? from a short session).
 - ``sender_of(sample)``: the Zenoh id of the publishing session (source info), "" if none.
+- :class:`SessionOwner`: the owner of ``cmd/joints`` (sim, bridge) and of ``state/joints``
+  (controller): the first identified sender, others ``foreign`` until its token goes.
 
 Example (a service)::
 
@@ -94,6 +97,7 @@ from rollerctl.transport.node import (
     Node,
     StatusProvider,
 )
+from rollerctl.transport.owner import SessionOwner
 from rollerctl.transport.pubsub import (
     Check,
     Latest,
@@ -124,6 +128,7 @@ __all__ = [
     "Node",
     "NotAliveError",
     "SessionConfig",
+    "SessionOwner",
     "StatusProvider",
     "ZenohConfigError",
     "add_zenoh_arguments",
