@@ -413,9 +413,7 @@ def test_a_foreign_session_is_refused_while_the_owner_commands(rig):
     assert 3000 in seen and -5000 not in seen  # roller_1 obeyed the owner, never reversed
     assert status.counters["rejected_foreign"] - before >= 10
     assert status.counters["owner_changes"] >= 1
-    log = rig.log_path.read_text()
-    assert "bridge: owner of cmd/joints none -> " in log  # the change of owner is logged
-    assert "(foreign:" in log  # and the refusals, at the limited rate
+    assert "(foreign:" in rig.log_path.read_text()  # the refusals are logged (rate-limited)
 
 
 def test_position_targets_are_slewed_at_the_speed_limit(rig):

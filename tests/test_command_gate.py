@@ -97,6 +97,7 @@ def test_slew_limiter_moves_targets_at_the_speed_limit():
 
 def test_the_state_owner_is_one_hardware_session_until_its_token_goes(caplog):
     """The controller's rule for state/joints: the same owner rule, tokens alive/sim, /bridge."""
+    caplog.set_level(logging.INFO, logger="rollerctl.transport.owner")
     owner = SessionOwner("state/joints", ("sim", "bridge"), TIMEOUT_S, "test")
     owner.token_changed("sim", True)
     assert owner.check(None, "", 0.0)[0] == "anonymous"
@@ -110,5 +111,7 @@ def test_the_state_owner_is_one_hardware_session_until_its_token_goes(caplog):
         assert owner.owner == ""
         assert owner.check(None, "bridge-1", 5.2) is None
     assert owner.owner == "bridge-1" and owner.owner_changes == 2
-    changes = [r.message for r in caplog.records if "owner of state/joints" in r.message]
-    assert len(changes) == 3 and "(its sim token went)" in changes[1]  # sim, none, bridge
+    changes = [r for r in caplog.records if "owner of state/joints" in r.getMessage()]
+    assert len(changes) == 3 and "(its sim token went)" in changes[1].getMessage()
+    # the first owner is a normal start (INFO); the release and the next owner are warnings
+    assert [r.levelno for r in changes] == [logging.INFO, logging.WARNING, logging.WARNING]

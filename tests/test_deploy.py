@@ -264,7 +264,7 @@ P = "rollerctl/hand0"
 #: What each role of hub-lan.json5 may put and which liveliness tokens it may hold.
 ROLES: dict[str, tuple[set[str], set[str]]] = {
     "guest": (set(), set()),  # any authenticated user: an observer
-    "operator": ({"cmd/twist", "cmd/mode"}, set()),
+    "operator": ({"cmd/twist", "cmd/mode", "cmd/grasp"}, set()),
     "controller": (
         {"cmd/joints", "state/object", "state/grasp", "status/controller"},
         {"controller"},
@@ -275,6 +275,7 @@ ROLES: dict[str, tuple[set[str], set[str]]] = {
 PUT_KEYS = (
     "cmd/twist",
     "cmd/mode",
+    "cmd/grasp",
     "cmd/joints",
     "state/joints",
     "state/object",

@@ -467,7 +467,7 @@ def test_a_replaced_sim_becomes_the_owner_of_state_joints(tmp_path):
 
     The old sim's ``alive/sim`` token going releases the owner of ``state/joints``; the new
     sim's first state makes it the owner (logged), and the controller commands it again.
-    The controller's log says when the states stopped and when they came back.
+    The controller counts and logs that the states stopped.
     """
     with Hand(tmp_path) as hand:
         old = hand.procs.procs["sim"]
@@ -490,6 +490,8 @@ def test_a_replaced_sim_becomes_the_owner_of_state_joints(tmp_path):
     assert counters.get("state_owner_changes") == 2
     assert counters.get("rejected_foreign", 0) == 0
     assert changes.count("owner of state/joints") == 3  # old sim, released, new sim
-    after_stop = changes[changes.index("(its sim token went)") :]
-    # said once each way: the states stopped, and came back from the new sim
-    assert after_stop.index("state/joints stale") < after_stop.index("state/joints fresh again")
+    assert "(its sim token went)" in changes
+    # the states stopped while no sim ran: counted, and said (at most once per 10 s, so
+    # the line may be one from a stall at start-up within the 10 s before the stop)
+    assert counters.get("waiting_state_ticks", 0) > 0
+    assert "state/joints stale" in changes

@@ -75,7 +75,7 @@ class SessionOwner:
                 silent = now_s - self._last_admitted_s > self.timeout_s
                 if self.owner and (self._tokens_up or not silent):
                     return "foreign", f"from {sender[:8]}…, owner is {self.owner[:8]}…"
-                self._change_owner(sender, "first sample" if not self.owner else "took over")
+                self._change_owner(sender, "took over" if self.owner else "first sample")
             self._last_admitted_s = now_s
         return None
 
