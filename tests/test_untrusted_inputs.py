@@ -329,10 +329,12 @@ class StateForger:
     """A second session on the hand's prefix forging complete ``state/joints`` at ~1 kHz.
 
     It follows the sim's ``state/joints`` (its own samples told apart by source info) and
-    republishes the latest one forged: position = real + bias (ramped in at 0.3 rad/s, far
-    below every joint's speed limit) + rate × time since the attack began, velocity = real +
-    rate. Complete, within the protocol's bounds, and consistent with its own rates (each
-    forged state moves on from the last one within the velocity limits): only the owner of
+    answers each one at once with a forged one, and also publishes every millisecond:
+    position = real + bias (ramped in at 0.3 rad/s, far below every joint's speed limit) +
+    rate × time since the attack began, velocity = real + rate. Complete, within the
+    protocol's bounds, and consistent with its own rates (each forged state moves on from
+    the last one within the velocity limits, and follows the sim's so closely that the
+    controller's latest state is nearly always a forged one): only the owner of
     ``state/joints`` tells it apart.
     """
 
@@ -345,34 +347,47 @@ class StateForger:
         self.session = open_session(make_config(connect=[hand.endpoint]))
         me = str(self.session.info.zid())
         self.real = Latest(JointState, check=lambda _m, who, _t: ("own", "") if who == me else None)
-        self.session.declare_subscriber(hand.keys.state_joints, self.real)
         self.estimate = Latest(ObjectState)
         self.session.declare_subscriber(hand.keys.state_object, self.estimate)
         self.forged = MessagePublisher(self.session, hand.keys.state_joints)
+        self._t0: float | None = None  # the attack's start (None: not forging)
+        self._lock = threading.Lock()
+        self.sent = 0
+        self.session.declare_subscriber(hand.keys.state_joints, self._answer)
         assert self.forged.wait_matching(5.0)
         assert self.real.wait(5.0) is not None and self.estimate.wait(5.0) is not None
 
+    def _answer(self, sample: zenoh.Sample) -> None:
+        """Keep the sim's state; while forging, answer it at once with a forged one."""
+        received = self.real.received
+        self.real(sample)
+        if self._t0 is not None and self.real.received != received:
+            self._put()
+
+    def _put(self) -> None:
+        state, t0, now = self.real.get(), self._t0, time.monotonic()
+        if state is None or t0 is None:
+            return
+        ramp = self.RAMP_RAD_S * (now - t0)
+        position, velocity = [], []
+        for name, (q, qd, _) in state.as_dict().items():
+            bias = float(np.clip(self.bias_rad.get(name, 0.0), -ramp, ramp))
+            rate = self.rate_rad_s.get(name, 0.0)
+            position.append(q + bias + rate * (now - t0))
+            velocity.append(qd + rate)
+        forged = JointState(
+            name=state.name, position=position, velocity=velocity, effort=state.effort
+        )
+        with self._lock:
+            self.forged.put(forged)
+            self.sent += 1
+
     def run(self, duration_s: float) -> int:
-        """Forge for ``duration_s`` [s] at ~1 kHz; the number of states sent."""
-        t0 = time.monotonic()
-
-        def put() -> None:
-            state = self.real.get()
-            now = time.monotonic()
-            ramp = self.RAMP_RAD_S * (now - t0)
-            position, velocity = [], []
-            for name, (q, qd, _) in state.as_dict().items():
-                bias = float(np.clip(self.bias_rad.get(name, 0.0), -ramp, ramp))
-                rate = self.rate_rad_s.get(name, 0.0)
-                position.append(q + bias + rate * (now - t0))
-                velocity.append(qd + rate)
-            self.forged.put(
-                JointState(
-                    name=state.name, position=position, velocity=velocity, effort=state.effort
-                )
-            )
-
-        return flood(put, 0.001, duration_s)
+        """Forge for ``duration_s`` [s]; the number of states sent."""
+        self._t0 = time.monotonic()
+        flood(self._put, 0.001, duration_s)
+        self._t0 = None
+        return self.sent
 
     def close(self) -> None:
         """Close the forger's session."""
@@ -436,7 +451,7 @@ def forged_hand(tmp_path_factory) -> Iterator[Hand]:
 def test_a_forged_complete_state_does_not_turn_the_estimate(forged_hand):
     """Rollers forged turning at 3 rad/s (a plausible R_Z) from another session: refused.
 
-    Before: accepted (complete, within the velocity limits); the estimate turned 102–106° in
+    Before: accepted (complete, within the velocity limits); the estimate turned 108° in
     1.5 s while the ball stood still.
     """
     rollers = {name: 3.0 for name in ROLLERS}
@@ -451,7 +466,7 @@ def test_a_forged_complete_state_does_not_move_the_ball(forged_hand):
     """Every pivot forged 0.2 rad off (ramped in at 0.3 rad/s) from another session: refused.
 
     Before: accepted; the controller drove the hand on the false geometry: the ball moved
-    4.6–21 mm and turned 19–24°.
+    43 mm and turned 70°.
     """
     pivots = {f"pivot_{i}": 0.2 for i in (1, 2, 3)}
     figures = _forge_and_measure(forged_hand, {}, pivots, duration_s=2.0)
