@@ -93,18 +93,21 @@ fi
 say "configuration in $ETC"
 install -d -m 0750 "$ETC" "$ETC/zenoh"
 install_config "$REPO/deploy/bridge.toml" "$ETC/bridge.toml"
-# one file per role (the units name them): bridge.json5, sim.json5, controller.json5, and
+# one file per role (the units name them): bridge.json5, sim.json5, planner.json5,
+# controller.json5, and
 # peer.json5 for the CLI tools; router.json5 for rollerctl-hub (LAN only)
 if [[ $LAN -eq 1 ]]; then
   install_config "$REPO/deploy/zenoh/hub-lan.json5" "$ETC/zenoh/router.json5"
   install_config "$REPO/deploy/zenoh/bridge-lan.json5" "$ETC/zenoh/bridge.json5"
   install_config "$REPO/deploy/zenoh/sim-lan.json5" "$ETC/zenoh/sim.json5"
+  install_config "$REPO/deploy/zenoh/planner-lan.json5" "$ETC/zenoh/planner.json5"
   install_config "$REPO/deploy/zenoh/local-lan.json5" "$ETC/zenoh/controller.json5"
   install_config "$REPO/deploy/zenoh/local-lan.json5" "$ETC/zenoh/peer.json5"
   say "LAN: put the TLS files in $ETC/tls and the credentials in $ETC/zenoh-credentials.txt"
 else
   install_config "$REPO/deploy/zenoh/hub.json5" "$ETC/zenoh/bridge.json5"
   install_config "$REPO/deploy/zenoh/hub.json5" "$ETC/zenoh/sim.json5"
+  install_config "$REPO/deploy/zenoh/peer.json5" "$ETC/zenoh/planner.json5"
   install_config "$REPO/deploy/zenoh/peer.json5" "$ETC/zenoh/controller.json5"
   install_config "$REPO/deploy/zenoh/peer.json5" "$ETC/zenoh/peer.json5"
 fi

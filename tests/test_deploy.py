@@ -264,7 +264,8 @@ P = "rollerctl/hand0"
 #: What each role of hub-lan.json5 may put and which liveliness tokens it may hold.
 ROLES: dict[str, tuple[set[str], set[str]]] = {
     "guest": (set(), set()),  # any authenticated user: an observer
-    "operator": ({"cmd/twist", "cmd/mode", "cmd/grasp"}, set()),
+    "operator": ({"cmd/twist", "cmd/mode", "cmd/grasp", "cmd/goal", "cmd/goal_cancel"}, set()),
+    "planner": ({"cmd/twist", "cmd/mode", "state/goal", "status/planner"}, {"planner"}),
     "controller": (
         {"cmd/joints", "state/object", "state/grasp", "status/controller"},
         {"controller"},
@@ -276,6 +277,8 @@ PUT_KEYS = (
     "cmd/twist",
     "cmd/mode",
     "cmd/grasp",
+    "cmd/goal",
+    "cmd/goal_cancel",
     "cmd/joints",
     "state/joints",
     "state/object",
@@ -285,9 +288,11 @@ PUT_KEYS = (
     "status/controller",
     "status/bridge",
     "status/sim",
+    "status/planner",
+    "state/goal",
     "status/guest",
 )
-TOKENS = ("controller", "bridge", "sim", "operator", "guest")
+TOKENS = ("controller", "bridge", "sim", "planner", "operator", "guest")
 
 
 class _Tokens:
@@ -463,6 +468,7 @@ def test_install_script_stages_files_and_keeps_edited_configs(tmp_path):
         "etc/systemd/system/rollerctl-hub.service",
         "etc/rollerctl/zenoh/bridge.json5",
         "etc/rollerctl/zenoh/sim.json5",
+        "etc/rollerctl/zenoh/planner.json5",
         "etc/rollerctl/zenoh/controller.json5",
         "etc/rollerctl/zenoh/peer.json5",
         "opt/rollerctl/docs/deploy.md",
