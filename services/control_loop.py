@@ -33,7 +33,7 @@ import pinocchio as pin
 from rollerctl.configurations import MODES, coupling_weights
 from rollerctl.configurations import TWIST_AXES as AXES
 from rollerctl.contact import pose_from_position
-from rollerctl.control import Controller, Diagnostics, Target
+from rollerctl.control import Command, Controller, Diagnostics, Target
 from rollerctl.control import JointState as MeasuredJoints
 from rollerctl.control.grasp_health import GraspHealth
 from rollerctl.control.lifecycle import HOLDING, GraspLifecycle
@@ -368,14 +368,7 @@ class ControlLoop:
                 diag.status if diag.status.startswith("fault") else f"qp {diag.status}"
             )
             return TickOutput(out.command, diag, measured is not None, ctl.orientation_known)
-        stamp = self.wall_clock()
-        cmd = JointCommand(
-            name=list(command.names),
-            position=command.position_rad.tolist(),
-            velocity=command.velocity_rad_s.tolist(),
-            effort=command.effort.tolist(),
-            stamp=stamp,
-        )
+        cmd = self._message(command)
         self._last_good = cmd
         s.ticks += 1
         s.detail = "running"
@@ -402,14 +395,7 @@ class ControlLoop:
             self.errors_log.warning("not_holding", "cmd/twist refused: the hand is %s", life.state)
         s.detail = life.state if not life.reason else f"{life.state} ({life.reason})"
         s.qp_status, s.configuration, s.transition_progress = "idle", life.configuration, 1.0
-        positions, rates, efforts = life.targets()
-        cmd = JointCommand(
-            name=list(JOINT_NAMES),
-            position=positions.tolist(),
-            velocity=rates.tolist(),
-            effort=efforts.tolist(),
-            stamp=self.wall_clock(),
-        )
+        cmd = self._message(life.targets())
         self._last_good = cmd
         s.ticks += 1
         return TickOutput(
@@ -418,6 +404,16 @@ class ControlLoop:
             orientation_known=False,
             lifecycle=life.state,
             lifecycle_reason=life.reason,
+        )
+
+    def _message(self, command: Command) -> JointCommand:
+        """``cmd/joints`` of a command, stamped now."""
+        return JointCommand(
+            name=list(command.names),
+            position=command.position_rad.tolist(),
+            velocity=command.velocity_rad_s.tolist(),
+            effort=command.effort.tolist(),
+            stamp=self.wall_clock(),
         )
 
     def _accept(self, state: JointState, received_s: float) -> MeasuredJoints | None:

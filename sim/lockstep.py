@@ -24,7 +24,7 @@ from rollerctl.sim.scene import ObjectSpec, Scene
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller, Diagnostics
-from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle
+from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle, open_pose
 from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointState
 from rollerctl.model import HandModel
@@ -116,7 +116,7 @@ class Lockstep:
         if start == "open":
             lifecycle.state = OPEN
             at = grasp.object_position_G if object_at is None else np.asarray(object_at)
-            q_open = lifecycle.open_pose(grasp.q, mode)
+            q_open = open_pose(model, grasp.q, mode, radius_m)
             self.scene.place_on_stand(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
         elif start == "grasp":
             self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)

@@ -51,7 +51,7 @@ from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
 from rollerctl.arguments import Parser, finite_float, output_dir
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.configurations import MODES, nominal_grasp
-from rollerctl.control.lifecycle import GraspLifecycle
+from rollerctl.control.lifecycle import open_pose
 from rollerctl.exceptions import NoDisplay, RollerctlError, UsageError, ValidationError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
 from rollerctl.model import HandModel
@@ -381,7 +381,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.start == "open":
             at = grasp.object_position_G if args.object_at is None else np.array(args.object_at)
-            q_open = GraspLifecycle(HandModel()).open_pose(grasp.q, args.mode)
+            q_open = open_pose(HandModel(), grasp.q, args.mode, args.radius)
             scene.place_on_stand(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
             fingers: tuple[int, ...] = ()
             drop_m = float(abs(scene.object_state().position_m - at).max())

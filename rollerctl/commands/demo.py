@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.arguments import Parser, output_dir, positive_float
+from rollerctl.commands.grasp import follow
 from rollerctl.exceptions import MissingOptionalDependency
 from rollerctl.messages import (
     GraspCommand,
@@ -355,9 +356,9 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
             stand_G = np.array(truth.get().position)
             _capture(snapshots, "open", joints.get(), truth.get(), (stand_G, 0.0))
             _progress("grasp: the hand closes on the ball on its stand ...")
-            lifecycle["grasp"] = _lifecycle(grasp_pub, grasp, "close", "holding")
+            held, lifecycle["grasp"] = follow(grasp_pub, GraspCommand(action="close"), grasp, 10.0)
             _progress(lifecycle["grasp"])
-            if not lifecycle["grasp"].startswith("holding"):
+            if not held:
                 raise SystemExit(f"demo: the hand did not take the ball: {lifecycle['grasp']}")
             time.sleep(0.5)  # the controller settles on the found grasp
             start_G = np.array(truth.get().position)
@@ -392,7 +393,7 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
                 f"release: the hand lets go of the ball, {1e3 * np.linalg.norm(held_G[:2]):.1f} mm "
                 f"beside and {1e3 * held_G[2]:+.1f} mm above where it was taken ..."
             )
-            released = _lifecycle(grasp_pub, grasp, "release", "open")
+            _, released = follow(grasp_pub, GraspCommand(action="release"), grasp, 10.0)
             time.sleep(0.5)
             rest = np.array(truth.get().position)
             on_stand = np.linalg.norm(rest - stand_G) < 0.005
@@ -418,30 +419,6 @@ def _return_along_y(
         pub.put(Twist(linear=[0.0, step, 0.0], angular=[0.0, 0.0, 0.0]))
         time.sleep(0.02)
     _hold(pub, 0.3)
-
-
-def _lifecycle(
-    pub: MessagePublisher,
-    grasp: Latest[GraspState],
-    action: str,
-    done: str,
-    timeout_s: float = 10.0,
-) -> str:
-    """Send ``cmd/grasp`` ``action`` and wait for ``state/grasp``'s lifecycle ``done``."""
-    seen = grasp.received
-    start = time.monotonic()
-    pub.put(GraspCommand(action=action))
-    moved = False
-    while time.monotonic() - start < timeout_s:
-        msg = grasp.get() if grasp.received > seen else None
-        if msg is not None:
-            moved = moved or msg.lifecycle != done
-            if msg.lifecycle == done and moved:
-                return f"{done} after {time.monotonic() - start:.1f} s"
-            if "refused" in msg.reason and moved:
-                return f"refused: {msg.reason}"
-        time.sleep(0.02)
-    return f"not {done} after {timeout_s:g} s"
 
 
 def _hold(pub: MessagePublisher, duration_s: float) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 
 from rollerctl.arguments import Parser, positive_float
 from rollerctl.configurations import MODES
@@ -35,7 +36,7 @@ from rollerctl.transport import (
     open_session,
 )
 
-__all__ = ["build_parser", "main", "run"]
+__all__ = ["build_parser", "follow", "main", "run"]
 
 POLL_S = 0.05  # [s]
 #: What each action waits for in state/grasp's lifecycle.
@@ -113,20 +114,42 @@ def run(action: str, argv: list[str] | None = None) -> int:
                     "`rollerctl controller` running (same connection flags and --prefix)?",
                 )
                 return 1
-            return _follow(name, action, pub, command, grasp, args.wait_timeout)
+            ok, text = follow(
+                pub,
+                command,
+                grasp,
+                args.wait_timeout,
+                show=lambda state: print(f"{name}: {state}", file=sys.stderr),
+            )
+            if not ok:
+                _error(name, text)
+                return 1
+            print(f"{name}: {text}")
+            return 0
         finally:
             subscriber.undeclare()
 
 
-def _follow(
-    name: str,
-    action: str,
+def follow(
     pub: MessagePublisher,
     command: GraspCommand,
     grasp: Latest[GraspState],
     timeout_s: float,
-) -> int:
-    """Send once, then read state/grasp until the lifecycle is done or refused."""
+    show: Callable[[str], None] = lambda text: None,
+) -> tuple[bool, str]:
+    """Send ``command`` once, then read state/grasp until its lifecycle is done or refused.
+
+    Args:
+        pub: the ``cmd/grasp`` publisher.
+        command: the command.
+        grasp: the latest ``state/grasp``.
+        timeout_s: how long to wait.
+        show: called with each new lifecycle state (and its reason).
+
+    Returns:
+        (done, "holding after 1.7 s" / the refusal's reason / "not holding after 10 s ...").
+    """
+    done = DONE[command.action]
     start = time.monotonic()
     seen = grasp.received
     pub.put(command)
@@ -137,20 +160,17 @@ def _follow(
         msg = grasp.get() if grasp.received > seen else None
         if msg is not None:
             stale = msg.reason if stale is None else stale
-            text = f"{name}: {msg.lifecycle}" + (f" ({msg.reason})" if msg.reason else "")
+            text = msg.lifecycle + (f" ({msg.reason})" if msg.reason else "")
             if text != last:
-                print(text, file=sys.stderr)
+                show(text)
                 last = text
             moving = moving or msg.lifecycle in ("closing", "releasing")
             if "refused" in msg.reason and (moving or msg.reason != stale):
-                _error(name, msg.reason)
-                return 1
-            if msg.lifecycle == DONE[action] and (moving or action != "close"):
-                print(f"{name}: {msg.lifecycle} after {time.monotonic() - start:.1f} s")
-                return 0
+                return False, msg.reason
+            if msg.lifecycle == done and (moving or command.action != "close"):
+                return True, f"{msg.lifecycle} after {time.monotonic() - start:.1f} s"
         time.sleep(POLL_S)
-    _error(name, f"not {DONE[action]} after {timeout_s:g} s (last state/grasp: {last or 'none'})")
-    return 1
+    return False, f"not {done} after {timeout_s:g} s (last state/grasp: {last or 'none'})"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,10 +30,11 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.configurations import configuration, nominal_grasp
-from rollerctl.contact import ObjectShape, Sphere
+from rollerctl.contact import ObjectShape, Sphere, contacts
+from rollerctl.control.interface import Command
 from rollerctl.estimation import fit_centre_to_contacts
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, HandModel
-from rollerctl.params import FINGERS
+from rollerctl.params import FINGERS, NOMINAL_SPHERE
 
 __all__ = [
     "CLOSING",
@@ -42,6 +43,7 @@ __all__ = [
     "RELEASING",
     "GraspLifecycle",
     "LifecycleSettings",
+    "open_pose",
 ]
 
 OPEN, CLOSING, HOLDING, RELEASING = "open", "closing", "holding", "releasing"
@@ -62,6 +64,24 @@ class LifecycleSettings:
     found_gap_m: float = 2e-3  # a finger farther than this from the found object: refused
     settle_s: float = 0.2  # every finger on the object this long before holding
     open_tolerance_rad: float = math.radians(1.0)  # the open pose reached within this
+
+
+def open_pose(
+    model: HandModel,
+    theta: np.ndarray,
+    configuration_name: str,
+    radius_m: float = NOMINAL_SPHERE.radius,
+    open_proximal_rad: float = LifecycleSettings.open_proximal_rad,
+) -> np.ndarray:
+    """The open pose [rad] (9): proximals open, pivots at the configuration's grasp.
+
+    The rollers stay where ``theta`` has them.
+    """
+    grasp = nominal_grasp(configuration_name, radius_m, model)
+    pose = np.array(theta, dtype=float)
+    pose[PROXIMAL_IDX] = open_proximal_rad
+    pose[PIVOT_IDX] = grasp.q[PIVOT_IDX]
+    return model.clip_to_limits(pose)
 
 
 class GraspLifecycle:
@@ -86,7 +106,7 @@ class GraspLifecycle:
         self.settings = settings or LifecycleSettings()
         self.state = state
         self.configuration = configuration_name
-        self.shape: ObjectShape = Sphere(0.03)
+        self.shape: ObjectShape = Sphere(NOMINAL_SPHERE.radius)
         #: Why the last close or release ended as it did (empty while it runs).
         self.reason = ""
         #: The joints' position targets [rad] (None until the first measurement: held there).
@@ -111,15 +131,13 @@ class GraspLifecycle:
         return self.state == HOLDING
 
     def open_pose(self, theta: np.ndarray, configuration_name: str) -> np.ndarray:
-        """The open pose: proximals open, pivots at the configuration's grasp, rollers kept."""
-        grasp = nominal_grasp(configuration_name, self._radius(), self.model)
-        pose = np.array(theta, dtype=float)
-        pose[PROXIMAL_IDX] = self.settings.open_proximal_rad
-        pose[PIVOT_IDX] = grasp.q[PIVOT_IDX]
-        return self.model.clip_to_limits(pose)
+        """:func:`open_pose` with this lifecycle's model, object and settings."""
+        return open_pose(
+            self.model, theta, configuration_name, self._radius(), self.settings.open_proximal_rad
+        )
 
     def _radius(self) -> float:
-        return float(getattr(self.shape, "radius_m", 0.03))
+        return float(getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius))
 
     def open(self, theta: np.ndarray, configuration_name: str | None = None) -> None:
         """Open the hand (from any state): the proximals to the open pose."""
@@ -213,14 +231,8 @@ class GraspLifecycle:
         pose, _ = fit_centre_to_contacts(
             self.model, theta, self.shape, start, self._fingers, iterations=8, clear_m=math.inf
         )
-        self.model.update(theta)
-        gaps = self.shape.contacts_with_rollers(
-            pose,
-            *self._roller_rows(),
-            self.model.params.roller_radius,
-            self.model.params.roller_length,
-            self._fingers,
-        ).gap_m
+        found = contacts(self.model, theta, self.shape, pose, self._fingers)
+        gaps = np.array([found[i].gap_m for i in self._fingers])
         far = [i for i, g in zip(self._fingers, gaps, strict=True) if abs(g) > s.found_gap_m]
         if far:  # stopped by something other than the object the fingers should meet
             worst = float(np.abs(gaps).max())
@@ -238,24 +250,19 @@ class GraspLifecycle:
             f"nominal grasp's (gaps {np.array2string(1e3 * gaps, precision=2)} mm)"
         )
 
-    def _roller_rows(self) -> tuple[np.ndarray, np.ndarray]:
-        rollers = self.model.roller_kinematics().rows(self._fingers)
-        return rollers.centres_G, rollers.axes_G
-
     def _refuse(self, theta: np.ndarray, why: str) -> None:
         """A close that found nothing: open again, with the reason."""
         self.open(theta)
         self.reason = f"close refused: {why}"
 
-    def targets(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(positions [rad], rates [rad/s], efforts [N·m]) of the joints outside holding.
+    def targets(self) -> Command:
+        """The joints' command outside holding.
 
         Rollers stopped; pivots and proximals at their targets; the proximals' effort the
         close effort (never the grip), the others their limits.
         """
         if self._targets is None:
             raise RuntimeError("GraspLifecycle.targets before the first update")
-        rates = np.zeros_like(self._targets)
         efforts = self.model.effort_limit.copy()
         efforts[PROXIMAL_IDX] = self.settings.close_effort_nm
-        return self._targets.copy(), rates, efforts
+        return Command(self._targets.copy(), np.zeros_like(self._targets), efforts)
