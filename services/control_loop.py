@@ -46,14 +46,16 @@ __all__ = ["MAX_CATCH_UP_S", "STALE_LOG_INTERVAL_S", "ControlLoop", "LoopStats",
 #: Longest time [s] a tick integrates (estimate, joint references). Bounded so that the jump
 #: of a proximal reference (≤ 7°/s × 30 ms = 0.2°) stays well inside the 1° preload.
 MAX_CATCH_UP_S = 0.03
-#: A joint may move this much farther than its velocity limit over the time between two
-#: states (and this many seconds of slack) before the state is suspect.
 #: A commanded axis delivered below this fraction of its command is reported as limited.
 LIMITED_FRACTION = 0.9
 #: Commands below these [m/s], [rad/s] are not judged (numerical noise, zero commands).
 _JUDGED = np.array([1e-4] * 3 + [1e-3] * 3)
+#: A joint may move this much farther than its velocity limit over the time between two
+#: states (and this many seconds of slack) before the state is suspect.
 JUMP_FACTOR = 1.5
 JUMP_SLACK_S = 0.05
+#: A state whose names are in this order needs no reordering.
+_JOINT_NAME_LIST = list(JOINT_NAMES)
 #: At most one "state/joints stale" line (and its "fresh again") per this many seconds [s];
 #: the next line counts the ones left out, and ``waiting_state_ticks`` counts every tick.
 STALE_LOG_INTERVAL_S = 10.0
@@ -418,14 +420,17 @@ class ControlLoop:
 
     def _accept(self, state: JointState, received_s: float) -> MeasuredJoints | None:
         """The measured joints of a complete, plausible state (None: rejected and counted)."""
-        by_name = state.as_dict()
-        missing = [n for n in JOINT_NAMES if n not in by_name]
-        if missing:
-            self.stats.rejected_incomplete += 1
-            self.errors_log.warning("incomplete", "state/joints lacks %s: rejected", missing)
-            return None
-        theta = np.array([by_name[n][0] for n in JOINT_NAMES])
-        theta_dot = np.array([by_name[n][1] for n in JOINT_NAMES])
+        if state.name == _JOINT_NAME_LIST:  # the usual case: every joint, in order
+            theta, theta_dot = np.array(state.position), np.array(state.velocity)
+        else:
+            by_name = state.as_dict()
+            missing = [n for n in JOINT_NAMES if n not in by_name]
+            if missing:
+                self.stats.rejected_incomplete += 1
+                self.errors_log.warning("incomplete", "state/joints lacks %s: rejected", missing)
+                return None
+            theta = np.array([by_name[n][0] for n in JOINT_NAMES])
+            theta_dot = np.array([by_name[n][1] for n in JOINT_NAMES])
         last = self._last_state
         if last is not None and received_s > last[1]:
             reach = self._velocity_limit * (JUMP_FACTOR * (received_s - last[1]) + JUMP_SLACK_S)

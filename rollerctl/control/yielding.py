@@ -39,7 +39,7 @@ def opposed_fingers(contacts: RollerContacts, opposed_cos: float) -> np.ndarray:
     out = np.zeros((len(FINGERS), len(FINGERS)), dtype=bool)
     idx = np.array(contacts.fingers, dtype=int) - 1
     squeeze = horizontal_directions(contacts.normal_G)
-    out[np.ix_(idx, idx)] = squeeze @ squeeze.T < opposed_cos
+    out[idx[:, None], idx] = squeeze @ squeeze.T < opposed_cos
     return out
 
 
@@ -80,13 +80,13 @@ class Yielding:
         """This tick's yield fraction per finger (3) for the achieved twist (0: not pressing)."""
         s = self.settings
         rows = [k for k, i in enumerate(contacts.fingers) if i in pressing]
-        idx = [contacts.fingers[k] - 1 for k in rows]
+        idx = np.array([contacts.fingers[k] - 1 for k in rows], dtype=int)
         out = np.zeros(len(FINGERS))
         out[idx] = self.fraction[idx]  # a finger that does not press does not yield
         self.opposed = opposed_fingers(contacts, s.opposed_cos)
         if rows:
             speeds = approach_speeds_m_s(contacts, twist_G, centre_G)[rows]
-            opposed = self.opposed[np.ix_(idx, idx)]  # the diagonal is never opposed
+            opposed = self.opposed[idx[:, None], idx]  # the diagonal is never opposed
             # toward finger a and away from an opposite b: min(speed_a, −speed_b), the best b
             pair = np.minimum(speeds[:, None], -speeds[None, :])
             best = np.where(opposed, pair, -np.inf).max(axis=1) - s.yield_deadband_m_s
