@@ -40,6 +40,7 @@ from rollerctl.services.drivers.base import DeviceFault, Driver, JointReading, J
 from rollerctl.actuation_limits import SlewLimiter, clamp_effort
 from rollerctl.arguments import Parser
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
+from rollerctl.fixed_rate import FixedRate
 from rollerctl.messages import JointCommand, JointState, Status
 from rollerctl.systemd import SystemdNotifier
 from rollerctl.transport import Node, add_zenoh_arguments, config_from_args
@@ -274,16 +275,15 @@ def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
     node.watch_alive(OWNER_COMPONENT, loop.gate.on_owner_token)
     state_pub = node.publisher(node.keys.state_joints)
     period_s = 1.0 / config.rate_hz
-    overruns = 0
     exit_code = 0
     tick_ms_mean = window_max_ms = 0.0  # tick work time: running mean, max over 1 s
     window_start = time.monotonic()
     try:
         loop.open(time.monotonic())
         notifier.ready()
-        next_s = time.monotonic()
+        schedule = FixedRate(period_s, sleep=node.stop.wait)
         while not node.stop.is_set():
-            now = time.monotonic()
+            now = schedule.wait()
             command, received_s = commands.get_with_time()
             state = loop.tick(command, now - received_s, now)
             if state is not None:
@@ -296,15 +296,7 @@ def run(config: BridgeConfig, node: Node, loop: BridgeLoop) -> int:
                 window_max_ms, window_start = 0.0, now
             loop.counters["tick_ms_mean"] = tick_ms_mean
             notifier.kick(now)
-            next_s += period_s
-            delay = next_s - time.monotonic()
-            if delay > 0:
-                node.stop.wait(delay)
-            else:
-                overruns += 1
-                loop.counters["overruns"] = overruns
-                if delay < -period_s:
-                    next_s = time.monotonic()
+            loop.counters["overruns"] = schedule.late  # ticks that started late
     except Exception:  # any bug: stop the motors first, then report and exit non-zero
         log.exception("bridge loop failed; stopping the motors")
         exit_code = 1

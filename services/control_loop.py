@@ -37,6 +37,8 @@ from rollerctl.control import Command, Controller, Diagnostics, Target
 from rollerctl.control import JointState as MeasuredJoints
 from rollerctl.control.grasp_health import GraspHealth
 from rollerctl.control.lifecycle import HOLDING, GraspLifecycle
+from rollerctl.control.twist_shaping import TwistShaper, speed_bound
+from rollerctl.exceptions import NoContactSolution
 from rollerctl.messages import GraspState, JointCommand, JointState, ObjectState
 from rollerctl.params import FINGERS, JOINT_NAMES
 from rollerctl.ratelimit import RateLimitedLog
@@ -75,6 +77,7 @@ class LoopStats:
     rejected_suspect_jump: int = 0
     mode_changes: int = 0
     refused_not_holding: int = 0  # twists and modes refused while the hand holds nothing
+    twist_clipped_ticks: int = 0  # ticks whose commanded twist exceeded the speed bound
     holds: int = 0
     last_tick_us: float = 0.0
     max_tick_us: float = 0.0
@@ -87,6 +90,7 @@ class LoopStats:
     grasp: GraspHealth | None = None  # the last tick's per-finger contact state
     remainder: tuple[float, ...] = (0.0,) * 6  # ν_d − ν of the last solved tick
     limited: str = ""  # the commanded axes delivered below LIMITED_FRACTION, and why
+    clipped: str = ""  # the commanded axes beyond the goal configuration's speed bound
     warning: str = ""  # what did not go as planned in the last transition
     tick_us: list[float] = field(default_factory=list)  # recent tick times (bounded)
     lifecycle: str = HOLDING  # open, closing, holding or releasing
@@ -214,6 +218,17 @@ class ControlLoop:
             controller.model, state=HOLDING, configuration_name=controller.active
         )
         self.stats.lifecycle = self.lifecycle.state
+        self.shaper = TwistShaper(self._speed_bound, controller.settings)
+        self.shaper.prepare(self.goal)
+
+    def _speed_bound(self, name: str) -> np.ndarray:
+        """Configuration ``name``'s speed bound for the controller's object (inf: no grasp)."""
+        ctl = self.controller
+        try:
+            grasp = ctl.nominal_grasp(name)
+        except NoContactSolution:
+            grasp = None
+        return speed_bound(ctl.model, ctl.shape, ctl.settings, grasp, self.period_s)
 
     def set_mode(self, mode: str) -> bool:
         """Make ``mode`` the goal configuration; False (logged) for an unknown name.
@@ -338,13 +353,23 @@ class ControlLoop:
         self._last_step_s = now
         ctl = self.controller
         if not self.lifecycle.holding:
+            self.shaper.reset()
             return self._lifecycle_tick(joints, twist_G, elapsed)
         try:
             if measured is not None:
                 ctl.correct(
                     pose_from_position(np.array(measured.position), np.array(measured.orientation))
                 )
-            target = Target(twist_G, self.goal, coupling_weights(ctl.active, twist_G))
+            shaped = self.shaper.shape(twist_G, self.goal, elapsed)
+            if self.shaper.clipped:
+                s.twist_clipped_ticks += 1
+                if self.shaper.clipped != s.clipped:
+                    self.errors_log.warning(
+                        "clipped", "cmd/twist beyond %s's speed bound: %s", self.goal,
+                        self.shaper.clipped,
+                    )  # fmt: skip
+            s.clipped = self.shaper.clipped
+            target = Target(shaped, self.goal, coupling_weights(ctl.active, shaped))
             command, diag = ctl.step(joints, target, elapsed_s=elapsed, horizon_s=self.period_s)
         except Exception as error:  # a tick never takes the process down
             s.tick_errors += 1
@@ -359,7 +384,7 @@ class ControlLoop:
         s.configuration, s.transition_progress = diag.configuration, diag.progress
         s.remainder_norm = float(np.linalg.norm(diag.remainder))
         s.remainder = tuple(diag.remainder.tolist())
-        s.limited = limited_axes(twist_G, diag) if diag.status == "solved" else ""
+        s.limited = limited_axes(shaped, diag) if diag.status == "solved" else ""
         s.grasp = diag.grasp
         if diag.warning != s.warning:
             if diag.warning:
@@ -445,6 +470,7 @@ class ControlLoop:
         return MeasuredJoints(theta, theta_dot)
 
     def _hold(self, reason: str) -> TickOutput:
+        self.shaper.reset()
         self.stats.holds += 1
         self.stats.detail = reason
         return TickOutput(self.hold_command(), None)

@@ -35,6 +35,7 @@ from rollerctl.contact import Sphere
 from rollerctl.control import Controller
 from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle
 from rollerctl.exceptions import ContactError, UsageError
+from rollerctl.fixed_rate import FixedRate
 from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import (
     GraspCommand,
@@ -146,7 +147,9 @@ class ControllerService:
             lifecycle=lifecycle,
         )
         self.state_owner = SessionOwner("state/joints", STATE_OWNERS, args.state_timeout, COMPONENT)
-        self.missed_deadlines = 0
+        #: The loop's schedule: its ``missed`` ticks (more than a period late) are the
+        #: status's ``missed_deadlines``.
+        self.schedule = FixedRate(self.dt_s)
         self._rate = (time.monotonic(), 0, 0.0)  # (window start, ticks then, rate [Hz])
 
     @property
@@ -169,7 +172,7 @@ class ControllerService:
         counters = {
             "rate_hz": round(self.rate_hz(), 1),
             "ticks": float(s.ticks),
-            "missed_deadlines": float(self.missed_deadlines),
+            "missed_deadlines": float(self.schedule.missed),
             "tick_errors": float(s.tick_errors),
             "stale_twist_ticks": float(s.stale_twist_ticks),
             "waiting_state_ticks": float(s.waiting_state_ticks),
@@ -178,6 +181,7 @@ class ControllerService:
             "holds": float(s.holds),
             "state_owner_changes": float(self.state_owner.owner_changes),
             "refused_not_holding": float(s.refused_not_holding),
+            "twist_clipped_ticks": float(s.twist_clipped_ticks),
             "mode_changes": float(s.mode_changes),
             "last_tick_us": round(s.last_tick_us, 1),
             "max_tick_us": round(s.max_tick_us, 1),
@@ -189,6 +193,8 @@ class ControllerService:
         detail = f"{s.detail}; mode {s.configuration}; goal {self.loop.goal}; qp {s.qp_status}"
         if s.detail == "running" and s.limited:
             detail += f"; limited: {s.limited}"
+        if s.detail == "running" and s.clipped:
+            detail += f"; clipped: {s.clipped} (the speed bound of {self.loop.goal})"
         if s.warning:
             detail += f"; warning: {s.warning}"
         counters |= {
@@ -198,7 +204,7 @@ class ControllerService:
             state = "degraded" if "refused" in s.detail else "ok"
         elif s.detail.startswith("fault"):
             state = "fault"
-        elif s.detail == "running" and not (s.limited or s.warning):
+        elif s.detail == "running" and not (s.limited or s.clipped or s.warning):
             state = "ok"
         else:
             state = "degraded"
@@ -229,16 +235,9 @@ class ControllerService:
         notifier.ready()
         modes_seen = grasps_seen = 0
         iterations = 0
-        next_tick = time.monotonic()
+        self.schedule = FixedRate(self.dt_s, sleep=node.stop.wait)
         while not node.stop.is_set():
-            now = time.monotonic()
-            if now < next_tick:
-                time.sleep(next_tick - now)
-                continue
-            if now - next_tick > self.dt_s:
-                self.missed_deadlines += 1
-                next_tick = now  # do not try to catch up with a burst
-            next_tick += self.dt_s
+            now = self.schedule.wait()
             notifier.kick(now)
             if mode_in.received != modes_seen:
                 modes_seen = mode_in.received

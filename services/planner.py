@@ -27,6 +27,7 @@ from rollerctl.arguments import positive_float
 from rollerctl.contact import Sphere
 from rollerctl.controller_status import ControllerStatus, parse
 from rollerctl.exceptions import PlanningError
+from rollerctl.fixed_rate import FixedRate
 from rollerctl.messages import (
     GoalCancel,
     GoalCommand,
@@ -309,13 +310,9 @@ def run(
     mode_sent: tuple[str, float] = ("", -math.inf)
     last_feedback = -math.inf
     stopping = 0  # zero twists still to send after a goal ends
-    next_tick = time.monotonic()
+    schedule = FixedRate(TICK_S, sleep=node.stop.wait)
     while not node.stop.is_set():
-        now = time.monotonic()
-        if now < next_tick:
-            time.sleep(next_tick - now)
-            continue
-        next_tick = max(next_tick + TICK_S, now)
+        now = schedule.wait()
         if notifier is not None:
             notifier.kick(now)
         goal, goals_seen = _new_sample(goal_in, goals_seen)

@@ -23,7 +23,7 @@ from rollerctl.sim.scene import ObjectSpec, Scene
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
-from rollerctl.control import Controller, Diagnostics
+from rollerctl.control import DEFAULT_SETTINGS, Controller, ControllerSettings, Diagnostics
 from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle, open_pose
 from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointState
@@ -81,6 +81,7 @@ class Lockstep:
         friction: float = NOMINAL_SPHERE.friction,
         start: str = "grasp",
         object_at: np.ndarray | None = None,
+        settings: ControllerSettings = DEFAULT_SETTINGS,
     ) -> None:
         """A settled grasp of a sphere (or the hand open beside it) and its controller.
 
@@ -97,6 +98,7 @@ class Lockstep:
                 holding it) or "open" (the hand open, the ball on a stand at ``object_at``,
                 default the nominal grasp's centre; the hand takes it with ``grasp``).
             object_at: where the ball rests with ``start="open"`` [m] (G).
+            settings: the controller's settings.
         """
         # The controller first: when it cannot be built (no grasp of this sphere), no
         # PyBullet client is left open.
@@ -110,6 +112,7 @@ class Lockstep:
             object_mass_kg=mass_kg,
             friction=friction,
             effort_limits=efforts,
+            settings=settings,
         )
         self.scene = scene or Scene(ObjectSpec.sphere(radius_m, mass_kg, friction))
         lifecycle = GraspLifecycle(model, state=HOLDING, configuration_name=mode)

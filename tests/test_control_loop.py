@@ -91,7 +91,8 @@ def test_a_stale_twist_commands_zero_twist_and_is_counted(setup):
     """A twist older than the timeout is replaced by zero: the rollers get no rate from it."""
     clock, _, loop, theta = setup
     twist = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.5])
-    fresh = loop.tick(state(theta), clock.now_s, twist, clock.now_s)
+    for _ in range(20):  # the tracked twist ramps up to the command (twist shaping)
+        fresh = tick(loop, clock, theta, twist)
     assert abs(fresh.diagnostics.twist[5] - 0.5) < 0.05
     clock.now_s += 0.25  # the twist is 0.25 s old: stale
     stale = loop.tick(state(theta), clock.now_s, twist, clock.now_s - 0.25)

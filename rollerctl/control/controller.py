@@ -17,7 +17,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from rollerctl.configurations import nominal_grasp
+from rollerctl.configurations import Grasp, nominal_grasp
 from rollerctl.contact import ObjectShape, Sphere
 from rollerctl.control.centre_hold import CentreHold, held_axes
 from rollerctl.control.centring import Centring
@@ -90,8 +90,9 @@ class Controller:
         #: Whether the estimate's orientation is known: only from a given pose, a measured
         #: one (``correct``) or a ``reset``, never from the assumed nominal grasp.
         self.orientation_known = object_pose_G is not None
+        self._nominal_grasps: dict[str, Grasp] = {}
         if object_pose_G is None:
-            grasp = nominal_grasp(self.layout.goal, radius, self.model)
+            grasp = self.nominal_grasp(self.layout.goal)
             object_pose_G = pin.SE3(np.eye(3), grasp.object_position_G.copy())
         self.odometry = Odometry(object_pose_G)
         if effort_limits is not None:
@@ -253,7 +254,7 @@ class Controller:
         moved = self._joint_motion(theta, theta_dot, elapsed_s)
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
             self.odometry.integrate(self.last_problem.odometry_rows(), moved, elapsed_s)
-            health = self._judge_grasp(theta, theta_dot, elapsed_s)
+            health = self._judge_grasp(theta, theta_dot, elapsed_s, bool(twist_d.any()))
             if health.lost and self.fault is None:
                 self.fault = health.reason
         if self.fault is not None:
@@ -334,9 +335,13 @@ class Controller:
         return moved / elapsed_s
 
     def _judge_grasp(
-        self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float
+        self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float, moving: bool
     ) -> GraspHealth:
-        """The grasp's health from the last command, the measurement and the estimate."""
+        """The grasp's health from the last command, the measurement and the estimate.
+
+        ``moving``: a twist is commanded (a yielding finger's opposite may then push the
+        object along onto its own target).
+        """
         problem, command = self.last_problem, self.last_command
         press = np.full(3, np.nan)
         slip = np.full(3, np.nan)
@@ -350,10 +355,14 @@ class Controller:
                 press[i - 1] = closing[i - 1] * (command.position_rad[j] - theta[j])
             if problem.layout.roles[i] in DRIVING:
                 slip[i - 1] = speed[k]
-        # While one finger of an opposed pair yields, the other pushes the object along and
-        # may run onto its own target without losing it; during a transition the pivots
-        # turn and the fingers' targets lead or lag them: the press says nothing then.
-        judged = self.yielding.fraction.max() < 0.05 and not self.layout.in_transition
+        # While one finger of an opposed pair yields under a commanded motion, the other
+        # pushes the object along and may run onto its own target without losing it; during
+        # a transition the pivots turn and the fingers' targets lead or lag them: the press
+        # says nothing then. At rest a yielding finger holds its position and expects no
+        # press, and the squeezing one is judged (an object thrown out by the motion is
+        # found lost as soon as the motion ends, whichever finger last yielded).
+        yielding = moving and self.yielding.fraction.max() >= 0.05
+        judged = not (yielding or self.layout.in_transition)
         expected = self._expected_press if judged else np.zeros(3)
         # The opposite pairs of last tick's contacts, as the yielding policy found them.
         opposed = self.yielding.opposed
@@ -367,12 +376,23 @@ class Controller:
             self.centre_hold.reset()
         self.layout = self.layout_for(*t.pair)
 
+    def nominal_grasp(self, name: str) -> Grasp:
+        """Configuration ``name``'s nominal grasp of this object (computed once).
+
+        Raises:
+            NoContactSolution: the configuration cannot hold this object.
+        """
+        grasp = self._nominal_grasps.get(name)
+        if grasp is None:
+            radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
+            grasp = self._nominal_grasps[name] = nominal_grasp(name, radius, self.model)
+        return grasp
+
     def nominal_centre_G(self, name: str) -> np.ndarray:
         """The centre [m] (G) of configuration ``name``'s nominal grasp of this object."""
         centre = self._nominal_centres.get(name)
         if centre is None:
-            radius = getattr(self.shape, "radius_m", NOMINAL_SPHERE.radius)
-            centre = nominal_grasp(name, radius, self.model).object_position_G.copy()
+            centre = self.nominal_grasp(name).object_position_G.copy()
             centre.flags.writeable = False
             self._nominal_centres[name] = centre
         return centre

@@ -95,6 +95,15 @@ class ControllerSettings:
     loss_time_s: float = 0.06
     slip_speed_m_s: float = 0.005
     slip_time_s: float = 0.05
+    #: The commanded twist, per axis, at most this fraction of the speed the joints' velocity
+    #: limits allow along it in the goal configuration (rollerctl.control.twist_shaping).
+    twist_bound_fraction: float = 0.9
+    #: The tracked twist speeds up at most this fast, and slows down at most the decel limits
+    #: (a stop from a slow motion within one tick: the yielding policy keeps its last choice).
+    max_linear_accel_m_s2: float = 2.0
+    max_angular_accel_rad_s2: float = 30.0
+    max_linear_decel_m_s2: float = 20.0
+    max_angular_decel_rad_s2: float = 300.0
     #: The QP solver of the hot path: "daqp" (dual active set, DAQP's workspace) or
     #: "proxsuite" (dense ProxQP, warm-started); see :mod:`rollerctl.control.solvers`.
     solver_backend: str = "daqp"
