@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import socket
 from collections.abc import Iterator
+from dataclasses import replace
 
 import pytest
 import zenoh
 
+from rollerctl.control import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.model import HandModel
 from rollerctl.transport import CONFIG_ENV, ENDPOINT_ENV, make_config
 
@@ -59,6 +61,17 @@ class ZenohHub:
 def model() -> HandModel:
     """The hand model, loaded once (tests that write its data re-update it first)."""
     return HandModel()
+
+
+@pytest.fixture
+def unshaped() -> ControllerSettings:
+    """Controller settings that hand the QP the user's twist as it comes (no bound, no ramp)."""
+    return replace(
+        DEFAULT_SETTINGS,
+        twist_bound_fraction=1e3,
+        max_linear_accel_m_s2=1e6,
+        max_angular_accel_rad_s2=1e6,
+    )
 
 
 @pytest.fixture

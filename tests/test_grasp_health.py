@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pybullet
 import pytest
 from rollerctl.sim.lockstep import Lockstep
 from rollerctl.sim.scene import ObjectSpec, Scene
-
-from rollerctl.control import DEFAULT_SETTINGS
 
 TICK_S = 0.002
 
@@ -90,18 +86,12 @@ def test_a_removed_object_is_reported_within_0_2_s_and_the_rollers_stop():
     assert np.abs(rollers).max() < 0.1
 
 
-def test_an_object_pushed_out_is_reported_before_it_leaves():
+def test_an_object_pushed_out_is_reported_before_it_leaves(unshaped):
     """A step of 0.49 m/s along T_Y, unshaped: the loss is reported, the ball stays in the hand.
 
     (Shaped, the default, the command is clipped to VVV's 0.11 m/s and ramped, and the ball
     follows it: ``tests/test_twist_shaping.py``.)
     """
-    unshaped = replace(
-        DEFAULT_SETTINGS,
-        twist_bound_fraction=1e3,
-        max_linear_accel_m_s2=1e6,
-        max_angular_accel_rad_s2=1e6,
-    )
     loop = Lockstep("VVV", settings=unshaped)
     loop.run(np.zeros(6), 0.2)
     start = loop.scene.object_state().position_m

@@ -109,7 +109,7 @@ def test_a_fast_command_is_clipped_and_the_ball_stays_in_the_hand():
     np.testing.assert_allclose(estimate, moved, atol=1e-3)
 
 
-def test_a_ball_thrown_out_is_found_lost_once_the_motion_stops():
+def test_a_ball_thrown_out_is_found_lost_once_the_motion_stops(unshaped):
     """Unshaped, the same step throws the ball out: the loss is reported within 0.2 s of rest.
 
     At rest the squeezing finger runs onto its target. It used to stay ``solved``: the
@@ -117,12 +117,6 @@ def test_a_ball_thrown_out_is_found_lost_once_the_motion_stops():
     """
     from rollerctl.sim.lockstep import Lockstep
 
-    unshaped = replace(
-        DEFAULT_SETTINGS,
-        twist_bound_fraction=1e3,
-        max_linear_accel_m_s2=1e6,
-        max_angular_accel_rad_s2=1e6,
-    )
     loop = Lockstep("HHx", settings=unshaped)
     twist = np.array([0.49, 0.0, 0.0, 0.0, 0.0, 0.0])
     for _ in range(50):
