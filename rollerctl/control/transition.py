@@ -222,19 +222,18 @@ class Transition:
         A centring stage whose centre is reached (or that times out: the warning says how
         far short) hands over to the next stage, at once.
         """
-        centring = self.centring
-        if centring is None:
-            return None
-        velocity, ready = centring.update(estimate_G, elapsed_s)
-        if not ready:
-            return velocity
-        if centring.distance_m > centring.tolerance_m:
-            self.warning = (
-                f"{self.source}→{self.goal}: {self.stage} stopped "
-                f"{1e3 * centring.distance_m:.1f} mm short after {centring.elapsed_s:.1f} s"
-            )
-        self._next()
-        return self.centre_velocity(estimate_G, 0.0)
+        while (centring := self.centring) is not None:
+            velocity, ready = centring.update(estimate_G, elapsed_s)
+            if not ready:
+                return velocity
+            if centring.distance_m > centring.tolerance_m:
+                self.warning = (
+                    f"{self.source}→{self.goal}: {self.stage} stopped "
+                    f"{1e3 * centring.distance_m:.1f} mm short after {centring.elapsed_s:.1f} s"
+                )
+            self._next()
+            elapsed_s = 0.0  # the next stage starts now
+        return None
 
     def advance(
         self,
