@@ -239,11 +239,15 @@ class ControlLoop:
             log.info("configuration goal -> %s", mode)
         return True
 
-    def grasp(self, configuration_name: str, radius_m: float | None = None) -> bool:
+    def grasp(
+        self, configuration_name: str, radius_m: float | None = None, pickup: bool = False
+    ) -> bool:
         """Close on the object in ``configuration_name`` (from open); False, logged: refused.
 
         ``radius_m``: the object's size, when given, must be the one the controller was
-        started for (its grip and grasps are built for it).
+        started for (its grip and grasps are built for it). ``pickup``: draw a ball up
+        from a table instead (:meth:`GraspLifecycle.pickup`; it ends in HHH, whatever
+        ``configuration_name``).
         """
         life, shape = self.lifecycle, self.controller.shape
         radius = getattr(shape, "radius_m", None)
@@ -261,9 +265,14 @@ class ControlLoop:
                 f"{1e3 * radius:.0f} mm (--radius)"
             )
         if why:
-            self.errors_log.warning("grasp", "grasp refused: %s", why)
-            life.reason = f"grasp refused: {why}"
+            what = "pick-up" if pickup else "grasp"
+            self.errors_log.warning("grasp", "%s refused: %s", what, why)
+            life.reason = f"{what} refused: {why}"
             return False
+        if pickup:
+            life.pickup(theta, shape)
+            log.info("picking up: drawing the ball in")
+            return True
         life.close(theta, configuration_name, shape)
         log.info("closing in %s", configuration_name)
         return True

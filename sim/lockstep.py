@@ -24,7 +24,14 @@ from rollerctl.sim.scene import ObjectSpec, Scene
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller, Diagnostics
-from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle, open_pose
+from rollerctl.control.drawin import resting_centre
+from rollerctl.control.lifecycle import (
+    HOLDING,
+    OPEN,
+    PICKUP_CONFIGURATION,
+    GraspLifecycle,
+    open_pose,
+)
 from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import JointState
 from rollerctl.model import HandModel
@@ -94,9 +101,12 @@ class Lockstep:
                 grip table.
             friction: Coulomb friction of the ball on the rollers (scene and grip table).
             start: "grasp" (the ball placed in ``mode``'s nominal grasp, the controller
-                holding it) or "open" (the hand open, the ball on a stand at ``object_at``,
-                default the nominal grasp's centre; the hand takes it with ``grasp``).
-            object_at: where the ball rests with ``start="open"`` [m] (G).
+                holding it), "open" (the hand open, the ball on a stand at ``object_at``,
+                default the nominal grasp's centre; the hand takes it with ``grasp``) or
+                "table" (the hand open in HHH, the ball on a table lower than any grasp,
+                at ``object_at``, default on the Z axis at
+                :func:`rollerctl.control.drawin.resting_centre`; ``grasp(pickup=True)``).
+            object_at: where the ball rests with ``start="open"`` or ``"table"`` [m] (G).
         """
         # The controller first: when it cannot be built (no grasp of this sphere), no
         # PyBullet client is left open.
@@ -118,10 +128,16 @@ class Lockstep:
             at = grasp.object_position_G if object_at is None else np.asarray(object_at)
             q_open = open_pose(model, grasp.q, mode, radius_m)
             self.scene.place_on_stand(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
+        elif start == "table":
+            lifecycle.state = OPEN
+            at = resting_centre(model, radius_m) if object_at is None else np.asarray(object_at)
+            hhh = nominal_grasp(PICKUP_CONFIGURATION, radius_m, model)
+            q_open = open_pose(model, hhh.q, PICKUP_CONFIGURATION, radius_m)
+            self.scene.place_on_table(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
         elif start == "grasp":
             self.scene.close_on_object(grasp.q_by_name, grasp.object_position_G)
         else:
-            raise ValueError(f"start {start!r}: expected 'grasp' or 'open'")
+            raise ValueError(f"start {start!r}: expected 'grasp', 'open' or 'table'")
         self.dt_s = control_period_s
         self.substeps = max(1, round(control_period_s / self.scene.timestep_s))
         self.loop = ControlLoop(

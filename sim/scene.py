@@ -128,6 +128,7 @@ STAND_PIN_RADIUS_M = 0.0015  # [m]
 STAND_HELD_S = 0.3  # [s] two rollers pressing this long: the object is held, the stand steps back
 STAND_DROP_M = 0.01  # [m] how far: clear of the demo's motions (Fig. 5's −Δz needs 8 mm)
 STAND_SPEED_M_S = 0.05  # [m/s]
+TABLE_HALF_WIDTH_M = 0.02  # [m] the table's top around the object's axis (place_on_table)
 COMMAND_TIMEOUT_S = 0.1  # [s] older joint commands are stale: rollers stop, joints hold
 
 
@@ -315,6 +316,7 @@ class Scene:
         self._set_contact_dynamics()
         self.fingers_in_grasp: tuple[int, ...] = ()
         self.stand: int | None = None  # the stand an object rests on (place_on_stand)
+        self.table: int | None = None  # the table an object rests on (place_on_table)
         # current targets, per joint name
         self._position = {n: 0.0 for n in JOINT_NAMES}
         self._velocity = {n: 0.0 for n in JOINT_NAMES}
@@ -414,7 +416,11 @@ class Scene:
         """
         position = np.array([float(v) for v in object_position_G])
         self.add_stand(position, stand_radius_m)
-        self.reset(q_by_name, position + np.array([0.0, 0.0, 5e-4]))
+        self._drop_onto_support(q_by_name, position)
+
+    def _drop_onto_support(self, q_by_name: Mapping[str, float], position_G: np.ndarray) -> None:
+        """The hand at ``q_by_name``, the object dropped from just above ``position_G``."""
+        self.reset(q_by_name, position_G + np.array([0.0, 0.0, 5e-4]))
         self.fingers_in_grasp = ()
         self.step(max(1, round(SETTLE_S / self.timestep_s)))
 
@@ -462,6 +468,41 @@ class Scene:
             basePosition=(position[0], position[1], 0.5 * tips - lowered_m),
             physicsClientId=self.client,
         )
+
+    def place_on_table(
+        self,
+        q_by_name: Mapping[str, float],
+        object_position_G: Iterable[float],
+        half_width_m: float = TABLE_HALF_WIDTH_M,
+    ) -> None:
+        """The hand at ``q_by_name`` and the object resting free on a table under it.
+
+        The table: a fixed box on the palm whose top is where the object rests at
+        ``object_position_G`` (the tabletop base's stand-in for a table under a hand that
+        an arm holds above it); ``half_width_m`` around the object's axis. The object is
+        dropped from just above it and settles. Nothing moves the table.
+        """
+        position = np.array([float(v) for v in object_position_G])
+        top = position[2] - self.object_half_height_m()
+        if top <= 0.0:
+            raise ValueError(f"an object at z = {position[2]:.4f} m does not rest above the palm")
+        self.remove_stand()
+        half = [half_width_m, half_width_m, 0.5 * top]
+        c = self.client
+        shape = pybullet.createCollisionShape(
+            pybullet.GEOM_BOX, halfExtents=half, physicsClientId=c
+        )
+        visual = pybullet.createVisualShape(
+            pybullet.GEOM_BOX, halfExtents=half, rgbaColor=(0.55, 0.4, 0.25, 1.0), physicsClientId=c
+        )
+        self.table = pybullet.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=shape,
+            baseVisualShapeIndex=visual,
+            basePosition=(position[0], position[1], 0.5 * top),
+            physicsClientId=c,
+        )
+        self._drop_onto_support(q_by_name, position)
 
     def remove_stand(self) -> None:
         """No stand (idempotent)."""

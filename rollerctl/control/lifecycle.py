@@ -16,6 +16,17 @@
 - **releasing** (:meth:`GraspLifecycle.release`): the rollers stop and the proximals open at
   ``close_rate_rad_s`` to the open pose; then **open**.
 
+A pick-up (:meth:`GraspLifecycle.pickup`, the draw-in of the paper's Fig. 8,
+:mod:`rollerctl.control.drawin`) takes a ball resting lower than any grasp holds it, on
+a table: **closing** fingers 1 and 2 with H rollers (finger 3 stays open) until both stop
+on the ball, its centre fitted to their contact angles; **drawing**: their rollers turn so
+that the contact surfaces move up and lift the ball, the proximals following it (their
+targets touch the ball at its centre estimated each tick, ``lead_m`` above, plus the
+preload), until the centre reaches the HHH grasp's height; then **closing** finger 3 (its H
+roller under the ball) while 1 and 2 keep pressing, and the three-finger fit ends in
+**holding** in HHH. Not at that height within ``timeout_s``, a finger pressing on nothing
+(the ball lost) or the fit no longer matching the ball: refused, the hand opens.
+
 The lifecycle commands the joints itself outside **holding** (:meth:`GraspLifecycle.targets`):
 positions, zero roller rates and the close effort. Pure: the loop gives it the measured
 angles and the elapsed time.
@@ -31,22 +42,32 @@ import pinocchio as pin
 
 from rollerctl.configurations import configuration, nominal_grasp
 from rollerctl.contact import ObjectShape, Sphere, contacts
+from rollerctl.control.drawin import (
+    DRAWING_FINGERS,
+    DrawInSettings,
+    touching_proximals,
+    upward_surface_rate,
+)
 from rollerctl.control.interface import Command
 from rollerctl.estimation import fit_centre_to_contacts
-from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, HandModel
+from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel
 from rollerctl.params import FINGERS, NOMINAL_SPHERE
 
 __all__ = [
     "CLOSING",
+    "DRAWING",
     "HOLDING",
     "OPEN",
+    "PICKUP_CONFIGURATION",
     "RELEASING",
     "GraspLifecycle",
     "LifecycleSettings",
     "open_pose",
 ]
 
-OPEN, CLOSING, HOLDING, RELEASING = "open", "closing", "holding", "releasing"
+OPEN, CLOSING, DRAWING, HOLDING, RELEASING = "open", "closing", "drawing", "holding", "releasing"
+#: The grasp a pick-up ends in: the ball on the H rollers of fingers 1 and 2, finger 3 under it.
+PICKUP_CONFIGURATION = "HHH"
 
 
 @dataclass(frozen=True)
@@ -90,6 +111,7 @@ class GraspLifecycle:
     Args:
         model: the hand model (for the pre-grasp and the contact fit).
         settings: speeds, efforts and thresholds.
+        drawin: speeds and limits of a pick-up's draw-in.
         state: the state it starts in (``holding``: a grasp assumed, as the sim's default
             start; ``open``: the hand takes the object itself).
         configuration_name: the configuration of the grasp (held, or to close in).
@@ -101,9 +123,11 @@ class GraspLifecycle:
         settings: LifecycleSettings | None = None,
         state: str = HOLDING,
         configuration_name: str = "VVV",
+        drawin: DrawInSettings | None = None,
     ) -> None:
         self.model = model
         self.settings = settings or LifecycleSettings()
+        self.drawin = drawin or DrawInSettings()
         self.state = state
         self.configuration = configuration_name
         self.shape: ObjectShape = Sphere(NOMINAL_SPHERE.radius)
@@ -119,6 +143,14 @@ class GraspLifecycle:
         self._last_theta: np.ndarray | None = None
         #: The object's pose found by the last close (None: none found yet).
         self.found_pose_G: pin.SE3 | None = None
+        self._roller_rad_s = np.zeros(len(model.lower_rad))  # roller rates (drawing only)
+        self.pickup_active = False  # a pick-up runs (its closes and its draw-in)
+        #: The ball's centre estimated while drawing (None: not drawing) [m] (G).
+        self.drawing_pose_G: pin.SE3 | None = None
+        self._drawing_s = 0.0
+        self._lost_s = 0.0
+        self._touch_rad = np.zeros(len(DRAWING_FINGERS))  # proximals touching the ball
+        self._draw_goal_z_m = 0.0
 
     @property
     def measured_rad(self) -> np.ndarray | None:
@@ -145,6 +177,9 @@ class GraspLifecycle:
         self._goal = self.open_pose(theta, self.configuration)
         self._targets = np.array(theta, dtype=float)
         self._targets[PIVOT_IDX] = self._goal[PIVOT_IDX]
+        self._roller_rad_s[:] = 0.0
+        self.pickup_active = False
+        self.drawing_pose_G = None
         self.state, self.reason = RELEASING, ""
 
     def release(self, theta: np.ndarray) -> None:
@@ -153,9 +188,25 @@ class GraspLifecycle:
 
     def close(self, theta: np.ndarray, configuration_name: str, shape: ObjectShape) -> None:
         """Close the used fingers of ``configuration_name`` on an object of ``shape``."""
+        self.pickup_active = False
+        self._close(theta, configuration_name, shape, configuration(configuration_name).used)
+
+    def pickup(self, theta: np.ndarray, shape: ObjectShape) -> None:
+        """Pick up a ball of ``shape`` resting below the grasp: close 1 and 2, draw it in."""
+        self.pickup_active = True
+        self._close(theta, PICKUP_CONFIGURATION, shape, DRAWING_FINGERS)
+
+    def _close(
+        self,
+        theta: np.ndarray,
+        configuration_name: str,
+        shape: ObjectShape,
+        fingers: tuple[int, ...],
+    ) -> None:
+        """Close ``fingers`` toward ``configuration_name``'s grasp (and past it)."""
         self.configuration, self.shape = configuration_name, shape
         grasp = nominal_grasp(configuration_name, self._radius(), self.model)
-        self._fingers = configuration(configuration_name).used
+        self._fingers = fingers
         goal = self.open_pose(theta, configuration_name)
         for i in self._fingers:
             j = PROXIMAL_IDX[i - 1]
@@ -166,7 +217,8 @@ class GraspLifecycle:
         self._targets[PIVOT_IDX] = self._goal[PIVOT_IDX]
         self._blocked_s[:] = 0.0
         self._settled_s = 0.0
-        self.found_pose_G = None
+        self._roller_rad_s[:] = 0.0
+        self.found_pose_G = self.drawing_pose_G = None
         self.state, self.reason = CLOSING, ""
 
     def _closing_sign(self, grasp_q: np.ndarray, finger: int) -> float:
@@ -185,6 +237,8 @@ class GraspLifecycle:
         self._last_theta = np.array(theta, dtype=float)
         if self.state == CLOSING:
             self._close_step(theta, np.asarray(theta_dot, dtype=float), elapsed_s)
+        elif self.state == DRAWING:
+            self._draw_step(theta, np.asarray(theta_dot, dtype=float), elapsed_s)
         elif self.state == RELEASING:
             self._open_step(theta, elapsed_s)
 
@@ -221,13 +275,18 @@ class GraspLifecycle:
                     return
         self._settled_s = self._settled_s + elapsed_s if len(on) == len(self._fingers) else 0.0
         if self._settled_s >= s.settle_s:
-            self._found(theta)
+            if self.pickup_active and self._fingers == DRAWING_FINGERS:
+                self._start_drawing(theta)
+            else:
+                self._fingers = configuration(self.configuration).used
+                self._found(theta)
 
-    def _found(self, theta: np.ndarray) -> None:
-        """Every used finger on the object: its centre from the contact angles; holding."""
+    def _fit(self, theta: np.ndarray, start: pin.SE3) -> tuple[pin.SE3, np.ndarray] | None:
+        """The centre fitted to the used fingers' contact angles and their gaps [m].
+
+        None: a finger is not on the fitted object; refused, the hand opens.
+        """
         s = self.settings
-        guess = nominal_grasp(self.configuration, self._radius(), self.model)
-        start = pin.SE3(np.eye(3), guess.object_position_G.copy())
         pose, _ = fit_centre_to_contacts(
             self.model, theta, self.shape, start, self._fingers, iterations=8, clear_m=math.inf
         )
@@ -241,28 +300,121 @@ class GraspLifecycle:
                 f"finger {far[0]} stopped {1e3 * worst:.1f} mm from the object the others "
                 "touch (something else blocks it, or no object of this size)",
             )
+            return None
+        return pose, gaps
+
+    def _found(self, theta: np.ndarray) -> None:
+        """Every used finger on the object: its centre from the contact angles; holding."""
+        guess = nominal_grasp(self.configuration, self._radius(), self.model)
+        start = pin.SE3(np.eye(3), guess.object_position_G.copy())
+        if self.drawing_pose_G is not None:  # a pick-up: from where the draw-in left it
+            start = self.drawing_pose_G
+        fitted = self._fit(theta, start)
+        if fitted is None:
             return
+        pose, gaps = fitted
         self.found_pose_G = pose
+        self.pickup_active = False
         self.state = HOLDING
         self.reason = (
             f"holding in {self.configuration}: centre found "
-            f"{1e3 * np.linalg.norm(pose.translation - start.translation):.1f} mm from the "
+            f"{1e3 * np.linalg.norm(pose.translation - guess.object_position_G):.1f} mm from the "
             f"nominal grasp's (gaps {np.array2string(1e3 * gaps, precision=2)} mm)"
         )
 
     def _refuse(self, theta: np.ndarray, why: str) -> None:
         """A close that found nothing: open again, with the reason."""
+        what = "pick-up" if self.pickup_active else "close"
         self.open(theta)
-        self.reason = f"close refused: {why}"
+        self.reason = f"{what} refused: {why}"
+
+    # ------------------------------------------------------------------ draw-in
+    def _start_drawing(self, theta: np.ndarray) -> None:
+        """Fingers 1 and 2 on the ball: its centre from their contacts; the rollers turn."""
+        grasp = nominal_grasp(self.configuration, self._radius(), self.model)
+        # The fit's start: below the rollers' line (contacts 30° above the centre), where a
+        # ball on a table is; the same contact angles fit a ball above the line too.
+        self.model.update(theta)
+        line_m = self.model.roller_kinematics().rows(DRAWING_FINGERS).centres_G[:, 2].mean()
+        below_m = 0.5 * (self._radius() + self.model.params.roller_radius)
+        start = pin.SE3(np.eye(3), np.array([0.0, 0.0, line_m - below_m]))
+        fitted = self._fit(theta, start)
+        if fitted is None:
+            return
+        pose = fitted[0]
+        self.drawing_pose_G = pose
+        self._draw_goal_z_m = float(grasp.object_position_G[2])
+        self._touch_rad = theta[[PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]].copy()
+        self._drawing_s = self._lost_s = 0.0
+        self.state = DRAWING
+        self.reason = (
+            f"drawing in from {1e3 * pose.translation[2]:.1f} mm to "
+            f"{1e3 * self._draw_goal_z_m:.1f} mm"
+        )
+
+    def _draw_step(self, theta: np.ndarray, rate: np.ndarray, elapsed_s: float) -> None:
+        """The rollers lift the ball; the proximals follow its estimated centre."""
+        d, s, model, shape = self.drawin, self.settings, self.model, self.shape
+        fingers = DRAWING_FINGERS
+        proximals = [PROXIMAL_IDX[i - 1] for i in fingers]
+        rollers = [ROLLER_IDX[i - 1] for i in fingers]
+        self._drawing_s += elapsed_s
+        lag = self._sign[[i - 1 for i in fingers]] * (self._targets[proximals] - theta[proximals])
+        self._lost_s = self._lost_s + elapsed_s if lag.min() < d.lost_lag_rad else 0.0
+        pose = self.drawing_pose_G
+        # Predicted: the ball rises with the rollers' surfaces (the contacts then correct
+        # the height where they see it: not near the rollers' line, where they are level).
+        up = upward_surface_rate(model, theta, shape, pose, fingers)
+        rise = float(np.mean(up * rate[rollers])) * elapsed_s
+        predicted = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, rise]))
+        pose, gaps = fit_centre_to_contacts(
+            model, theta, shape, predicted, fingers, iterations=2, clear_m=math.inf
+        )
+        self.drawing_pose_G = pose
+        z = float(pose.translation[2])
+        where = f"at {1e3 * z:.1f} mm, the grasp's {1e3 * self._draw_goal_z_m:.1f} mm"
+        if self._lost_s >= d.lost_time_s or np.abs(gaps).max() > s.found_gap_m:
+            self._refuse(theta, f"the ball was lost while drawing it in ({where})")
+            return
+        if z >= self._draw_goal_z_m:
+            self._close_third(theta)
+            return
+        if self._drawing_s > d.timeout_s:
+            self._refuse(theta, f"the ball was not drawn in within {d.timeout_s:g} s ({where})")
+            return
+        self._roller_rad_s[rollers] = d.roller_rate_rad_s * np.sign(up)
+        ahead = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, d.lead_m]))
+        work = np.array(theta, dtype=float)
+        work[proximals] = self._touch_rad
+        self._touch_rad = touching_proximals(model, work, shape, ahead, fingers)
+        self._targets[proximals] = (
+            self._touch_rad + s.preload_rad * self._sign[[i - 1 for i in fingers]]
+        )
+
+    def _close_third(self, theta: np.ndarray) -> None:
+        """The ball at the grasp's height: rollers stopped, finger 3 closes under it.
+
+        Fingers 1 and 2 stay at their last targets (touching the drawn-in ball, plus the
+        preload): held in position, not following by touch, so that finger 3 pushing the
+        ball cannot walk it sideways between two equal squeezes.
+        """
+        pose = self.drawing_pose_G
+        targets = self._targets.copy()
+        third = tuple(i for i in configuration(self.configuration).used if i not in DRAWING_FINGERS)
+        self._close(theta, self.configuration, self.shape, third)
+        self.drawing_pose_G = pose
+        held = [PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]
+        self._targets[held] = targets[held]
+        self.reason = f"drawn in to {1e3 * pose.translation[2]:.1f} mm: closing finger 3"
 
     def targets(self) -> Command:
         """The joints' command outside holding.
 
-        Rollers stopped; pivots and proximals at their targets; the proximals' effort the
-        close effort (never the grip), the others their limits.
+        Rollers stopped (turning while drawing in); pivots and proximals at their targets;
+        the proximals' effort the close effort (never the grip), the others their limits.
         """
         if self._targets is None:
             raise RuntimeError("GraspLifecycle.targets before the first update")
         efforts = self.model.effort_limit.copy()
         efforts[PROXIMAL_IDX] = self.settings.close_effort_nm
-        return Command(self._targets.copy(), np.zeros_like(self._targets), efforts)
+        return Command(self._targets.copy(), self._roller_rad_s.copy(), efforts)
