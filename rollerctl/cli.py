@@ -36,6 +36,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "grasp": ("rollerctl.commands.grasp", "close the hand on the object and wait until it holds"),
     "release": ("rollerctl.commands.grasp:main_release", "let go of the object (hand open)"),
     "open": ("rollerctl.commands.grasp:main_open", "open the hand"),
+    "pickup": (
+        "rollerctl.commands.grasp:main_pickup",
+        "draw a ball up from a table into the grasp (Fig. 8) and wait until it holds",
+    ),
     "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
     "ros": ("rollerctl.ros.adapter", "the hand as a ROS 2 node (rmw_zenoh conventions)"),
     "record": ("rollerctl.ros.record", "record every key of a running system to MCAP"),

@@ -6,7 +6,8 @@ Every payload on the wire is a JSON object (UTF-8). One :mod:`msgspec` struct pe
   desired twist of the object's centre in the palm frame G. ``Twist.zero()`` stops.
 - :class:`ModeCommand` (``cmd/mode``): ``mode`` in :data:`MODES`.
 - :class:`GraspCommand` (``cmd/grasp``): ``action`` in :data:`GRASP_ACTIONS` (``close``
-  with a ``configuration`` and optionally the object's ``radius``).
+  with a ``configuration`` and optionally the object's ``radius``; ``pickup``, the draw-in
+  from a table, optionally with the ``radius``).
 - :class:`JointCommand` (``cmd/joints``) and :class:`JointState` (``state/joints``):
   ``name[]``, ``position[]`` [rad], ``velocity[]`` [rad/s], ``effort[]``, ``stamp``;
   ``as_dict() -> {name: (position, velocity, effort)}``.
@@ -221,15 +222,16 @@ class ModeCommand(msgspec.Struct, kw_only=True):
             raise ValidationError("unknown_mode", f"{self.mode!r} is not one of {', '.join(MODES)}")
 
 
-#: ``cmd/grasp`` actions: close on the object, let go of it, open the hand.
-GRASP_ACTIONS = ("close", "release", "open")
+#: ``cmd/grasp`` actions: close on the object, let go of it, open the hand, draw a ball
+#: up from a table (the pick-up of the paper's Fig. 8).
+GRASP_ACTIONS = ("close", "release", "open", "pickup")
 
 
 class GraspCommand(msgspec.Struct, kw_only=True):
     """Take, let go of, or open the hand (``cmd/grasp``; docs/protocol.md, "The grasp")."""
 
     action: str
-    configuration: str = "VVV"  # the configuration a close grasps in
+    configuration: str = "VVV"  # the configuration a close grasps in (a pickup: HHH, always)
     radius: float | None = None  # the object's radius [m] (the controller's, if given)
     stamp: float = msgspec.field(default_factory=time.time)  # [s]
 
@@ -362,7 +364,7 @@ CONTACT_STATES: tuple[str, ...] = ("in_contact", "slipping", "lost", "not_pressi
 
 
 #: The grasp's lifecycle states (rollerctl.control.lifecycle).
-LIFECYCLE_STATES = ("open", "closing", "holding", "releasing")
+LIFECYCLE_STATES = ("open", "closing", "drawing", "holding", "releasing")
 
 
 class GraspState(msgspec.Struct, kw_only=True):
@@ -376,7 +378,7 @@ class GraspState(msgspec.Struct, kw_only=True):
     grip: dict[str, float]
     reason: str = ""
     stamp: float = msgspec.field(default_factory=time.time)  # [s]
-    lifecycle: str = "holding"  # open, closing, holding or releasing (docs/protocol.md)
+    lifecycle: str = "holding"  # one of LIFECYCLE_STATES (docs/protocol.md)
 
     def __post_init__(self) -> None:
         if self.lifecycle not in LIFECYCLE_STATES:

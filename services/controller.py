@@ -33,7 +33,7 @@ from rollerctl.configurations import MODES
 from rollerctl.configurations import TWIST_AXES as AXES
 from rollerctl.contact import Sphere
 from rollerctl.control import Controller
-from rollerctl.control.lifecycle import HOLDING, OPEN, GraspLifecycle
+from rollerctl.control.lifecycle import HOLDING, OPEN, PICKUP_CONFIGURATION, GraspLifecycle
 from rollerctl.exceptions import ContactError, UsageError
 from rollerctl.grasp_force import uniform_grip
 from rollerctl.messages import (
@@ -205,9 +205,11 @@ class ControllerService:
         return Status(component=COMPONENT, state=state, detail=detail, counters=counters)
 
     def _grasp_command(self, command: GraspCommand) -> None:
-        """A ``cmd/grasp``: close (from open), release or open (from any state)."""
+        """A ``cmd/grasp``: close or pick up (from open), release or open (from any state)."""
         if command.action == "close":
             self.loop.grasp(command.configuration, command.radius)
+        elif command.action == "pickup":
+            self.loop.grasp(PICKUP_CONFIGURATION, command.radius, pickup=True)
         else:
             self.loop.release()
 

@@ -51,7 +51,8 @@ from rollerctl.actuation_limits import DEFAULT_GRIP_EFFORT_MAX_NM
 from rollerctl.arguments import Parser, finite_float, output_dir
 from rollerctl.command_gate import OWNER_COMPONENT, CommandGate
 from rollerctl.configurations import MODES, nominal_grasp
-from rollerctl.control.lifecycle import open_pose
+from rollerctl.control.drawin import resting_centre
+from rollerctl.control.lifecycle import PICKUP_CONFIGURATION, open_pose
 from rollerctl.exceptions import NoDisplay, RollerctlError, UsageError, ValidationError
 from rollerctl.messages import JointCommand, JointState, ObjectState, Status
 from rollerctl.model import HandModel
@@ -105,6 +106,16 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="with --start open: the object's centre on its stand [m] (default: --mode's "
         "nominal grasp centre)",
+    )
+    parser.add_argument(
+        "--object-on-table",
+        type=finite_float,
+        nargs=2,
+        metavar=("X", "Y"),
+        default=None,
+        help="with --start open: the object on a table at X Y [m] instead of a stand, lower "
+        "than any grasp holds it (the H rollers of fingers 1 and 2 meet it 20° above its "
+        "centre; the hand open in HHH): the controller picks it up (rollerctl pickup)",
     )
     parser.add_argument(
         "--effort",
@@ -374,21 +385,35 @@ def main(argv: list[str] | None = None) -> int:
         grasp = nominal_grasp(args.mode, radius=args.radius)
     except RollerctlError as error:
         raise UsageError(f"no nominal grasp: {error}") from None
+    if args.object_on_table is not None:
+        if args.start != "open" or args.object_at is not None:
+            raise UsageError("--object-on-table needs --start open and no --object-at")
+        model = HandModel()
+        try:
+            at = resting_centre(model, args.radius, tuple(args.object_on_table))
+            hhh = nominal_grasp(PICKUP_CONFIGURATION, args.radius, model)
+        except RollerctlError as error:
+            raise UsageError(f"no pick-up of a {args.radius:g} m sphere: {error}") from None
+        q_open = open_pose(model, hhh.q, PICKUP_CONFIGURATION, args.radius)
     try:
         scene = Scene(ObjectSpec.sphere(args.radius, args.mass, args.friction), gui=args.gui)
     except NoDisplay as error:
         raise UsageError(str(error)) from None
     try:
-        if args.start == "open":
+        if args.object_on_table is not None:
+            scene.place_on_table(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
+        elif args.start == "open":
             at = grasp.object_position_G if args.object_at is None else np.array(args.object_at)
             q_open = open_pose(HandModel(), grasp.q, args.mode, args.radius)
             scene.place_on_stand(dict(zip(JOINT_NAMES, q_open, strict=True)), at)
+        if args.start == "open":
             fingers: tuple[int, ...] = ()
             drop_m = float(abs(scene.object_state().position_m - at).max())
             if drop_m > 0.005:
+                support = "stand" if args.object_on_table is None else "table"
                 print(
-                    f"rollerctl sim: the object did not rest on its stand at {at.tolist()} "
-                    f"(it moved {drop_m * 1e3:.1f} mm)",
+                    f"rollerctl sim: the object did not rest on its {support} at "
+                    f"{at.tolist()} (it moved {drop_m * 1e3:.1f} mm)",
                     file=sys.stderr,
                 )
                 return 1
@@ -413,8 +438,9 @@ def main(argv: list[str] | None = None) -> int:
         with Node(COMPONENT, config, args.prefix, status_provider=loop.status) as node:
             if args.start == "open":
                 log.info(
-                    "ready: the hand open, a %.3f m sphere on its stand at %s, speed %g",
+                    "ready: the hand open, a %.3f m sphere on its %s at %s, speed %g",
                     args.radius,
+                    "stand" if args.object_on_table is None else "table",
                     np.round(scene.object_state().position_m, 4).tolist(),
                     args.speed,
                 )

@@ -1,8 +1,9 @@
-"""``rollerctl grasp`` / ``release`` / ``open``: take the object, let go of it, open the hand.
+"""``rollerctl grasp`` / ``pickup`` / ``release`` / ``open``: take the object, let go, open.
 
 Usage::
 
     rollerctl grasp [--mode VVV] [--radius M] [--wait-timeout 10]
+    rollerctl pickup [--radius M] [--wait-timeout 10]
     rollerctl release [--wait-timeout 10]
     rollerctl open [--wait-timeout 10]
         [--connect tcp/127.0.0.1:PORT] [--prefix rollerctl/hand0]
@@ -10,8 +11,11 @@ Usage::
 Each publishes ``{p}/cmd/grasp`` (docs/protocol.md, "The grasp") once the controller
 subscribes, then follows the lifecycle in ``{p}/state/grasp`` with a progress line: a close
 ends when the hand holds the object (exit 0) or when the controller refuses it, with why
-(no object met, the hand not open; exit 1); a release or an open ends when the hand is
-open. The controller must run with ``--start open`` for a hand that starts empty.
+(no object met, the hand not open; exit 1); a pick-up (a ball resting on a table below the
+grasp, drawn in by the H rollers of fingers 1 and 2, held in HHH) likewise, refused when
+nothing is on the table, the ball is not drawn in in time or is lost; a release or an open
+ends when the hand is open. The controller must run with ``--start open`` for a hand that
+starts empty.
 
 Exit codes: 0 done, 1 refused, not done in time or nothing answers, 2 invalid arguments.
 """
@@ -25,6 +29,7 @@ from collections.abc import Callable
 
 from rollerctl.arguments import Parser, positive_float
 from rollerctl.configurations import MODES
+from rollerctl.control.lifecycle import PICKUP_CONFIGURATION
 from rollerctl.exceptions import UsageError, ValidationError
 from rollerctl.messages import GraspCommand, GraspState
 from rollerctl.transport import (
@@ -40,8 +45,12 @@ __all__ = ["build_parser", "follow", "main", "run"]
 
 POLL_S = 0.05  # [s]
 #: What each action waits for in state/grasp's lifecycle.
-DONE = {"close": "holding", "release": "open", "open": "open"}
-COMMAND = {"close": "grasp", "release": "release", "open": "open"}
+DONE = {"close": "holding", "release": "open", "open": "open", "pickup": "holding"}
+COMMAND = {"close": "grasp", "release": "release", "open": "open", "pickup": "pickup"}
+#: The actions that take the object (done once the lifecycle has moved, then holds).
+TAKING = ("close", "pickup")
+#: The lifecycle states on the way (the command has been taken up).
+MOVING = ("closing", "drawing", "releasing")
 
 
 def build_parser(action: str) -> argparse.ArgumentParser:
@@ -53,12 +62,15 @@ def build_parser(action: str) -> argparse.ArgumentParser:
             "close": "Close the hand on the object and wait until it holds it.",
             "release": "Let go of the object and wait until the hand is open.",
             "open": "Open the hand and wait until it is open.",
+            "pickup": "Draw a ball up from a table into the grasp (the H rollers of fingers "
+            "1 and 2, then finger 3: held in HHH) and wait until the hand holds it.",
         }[action],
     )
     if action == "close":
         parser.add_argument(
             "--mode", choices=MODES, default="VVV", help="the configuration to grasp in"
         )
+    if action in TAKING:
         parser.add_argument(
             "--radius",
             type=positive_float,
@@ -94,7 +106,9 @@ def run(action: str, argv: list[str] | None = None) -> int:
     try:
         command = GraspCommand(
             action=action,
-            configuration=getattr(args, "mode", "VVV"),
+            configuration=getattr(
+                args, "mode", PICKUP_CONFIGURATION if action == "pickup" else "VVV"
+            ),
             radius=getattr(args, "radius", None),
         )
         keys = Keys(args.prefix)
@@ -164,10 +178,10 @@ def follow(
             if text != last:
                 show(text)
                 last = text
-            moving = moving or msg.lifecycle in ("closing", "releasing")
+            moving = moving or msg.lifecycle in MOVING
             if "refused" in msg.reason and (moving or msg.reason != stale):
                 return False, msg.reason
-            if msg.lifecycle == done and (moving or command.action != "close"):
+            if msg.lifecycle == done and (moving or command.action not in TAKING):
                 return True, f"{msg.lifecycle} after {time.monotonic() - start:.1f} s"
         time.sleep(POLL_S)
     return False, f"not {done} after {timeout_s:g} s (last state/grasp: {last or 'none'})"
@@ -186,6 +200,11 @@ def main_release(argv: list[str] | None = None) -> int:
 def main_open(argv: list[str] | None = None) -> int:
     """Entry point of ``rollerctl open``."""
     return run("open", argv)
+
+
+def main_pickup(argv: list[str] | None = None) -> int:
+    """Entry point of ``rollerctl pickup``."""
+    return run("pickup", argv)
 
 
 if __name__ == "__main__":
