@@ -51,6 +51,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
     "evaluate": ("rollerctl.commands.evaluate", "lockstep matrix: balls × motions, transitions"),
+    "pickup-matrix": (
+        "rollerctl.commands.pickup_matrix",
+        "lockstep matrix of the draw-in pick-up: sizes × offsets",
+    ),
     "goals": ("rollerctl.commands.goals", "orientation goals planned and executed in lockstep"),
     "planner": (
         "rollerctl.services.planner",
