@@ -56,6 +56,9 @@ class DrawInSettings:
     timeout_s: float = 3.0  # not at the grasp's height by then: refused
     lost_lag_rad: float = math.radians(0.3)  # a proximal this close to its target ...
     lost_time_s: float = 0.15  # ... for this long presses on nothing: the ball is lost
+    #: Finger 3's current limit closing under the drawn-in ball [N·m] (~0.6 N at its roller:
+    #: the close effort's 1.7 N lifts a ball off rollers 1 and 2 when μ ≤ 0.6).
+    support_effort_nm: float = 0.05
     #: Where the sim's table puts the ball: its H rollers meet it this far above its centre.
     table_elevation_rad: float = math.radians(20.0)
 

@@ -417,4 +417,7 @@ class GraspLifecycle:
             raise RuntimeError("GraspLifecycle.targets before the first update")
         efforts = self.model.effort_limit.copy()
         efforts[PROXIMAL_IDX] = self.settings.close_effort_nm
+        if self.pickup_active and self._fingers != DRAWING_FINGERS:  # finger 3 under the ball
+            for i in self._fingers:
+                efforts[PROXIMAL_IDX[i - 1]] = self.drawin.support_effort_nm
         return Command(self._targets.copy(), self._roller_rad_s.copy(), efforts)
