@@ -47,12 +47,23 @@ class System:
     """Sim and controller started for one test module, plus a client session."""
 
     def __init__(
-        self, tmp: Path, mode: str = "VVV", radius_m: float | None = None, start: str = "grasp"
+        self,
+        tmp: Path,
+        mode: str = "VVV",
+        radius_m: float | None = None,
+        start: str = "grasp",
+        sim_extra: list[str] | None = None,
     ) -> None:
         self.port = free_port()
         self.keys = Keys(f"test/it{self.port}")
         self.procs = Processes(
-            self.port, tmp, mode=mode, prefix=self.keys.prefix, radius_m=radius_m, start=start
+            self.port,
+            tmp,
+            mode=mode,
+            prefix=self.keys.prefix,
+            radius_m=radius_m,
+            start=start,
+            sim_extra=sim_extra,
         )
         self.procs.__enter__()
         self.session = open_session(make_config(connect=[f"tcp/127.0.0.1:{self.port}"]))
@@ -291,6 +302,30 @@ def test_grasp_twist_release_through_real_processes(tmp_path: Path) -> None:
         assert dropped == pytest.approx(0.0, abs=2e-3)  # back on its stand
         status = system.controller_status()
         assert status is not None and status.counters["refused_not_holding"] > 0
+    finally:
+        system.close()
+
+
+def test_pickup_from_a_table_through_real_processes(tmp_path: Path) -> None:
+    """Ball on a table: `rollerctl pickup` draws it up and holds it; `release` sets it down."""
+    import subprocess
+    import sys
+
+    system = System(tmp_path, mode="HHH", start="open", sim_extra=["--object-on-table", "0", "0"])
+    cli = [sys.executable, "-m", "rollerctl.cli"]
+    flags = ["--connect", f"tcp/127.0.0.1:{system.port}", "--prefix", system.keys.prefix]
+    try:
+        rest = system.truth.get()
+        done = subprocess.run([*cli, "pickup", *flags], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert "holding after" in done.stdout
+        assert "drawing" in done.stderr  # the progress lines went through the draw-in
+        held = system.truth.get()
+        assert held.position[2] - rest.position[2] > 0.03  # drawn up 36 mm into the grasp
+        done = subprocess.run([*cli, "release", *flags], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        time.sleep(0.5)
+        assert system.truth.get().position[2] < held.position[2] - 0.01  # let go of it
     finally:
         system.close()
 

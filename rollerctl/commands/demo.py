@@ -251,6 +251,7 @@ class Processes:
         record: bool = False,
         radius_m: float | None = None,
         start: str = "grasp",
+        sim_extra: list[str] | None = None,
     ) -> None:
         """Commands for the sim and controller (and the recorder) on one loopback port.
 
@@ -265,6 +266,7 @@ class Processes:
             radius_m: the sphere's radius for sim and controller (default: nominal).
             start: "grasp" (both start in ``mode``'s grasp) or "open" (the hand open, the
                 ball on its stand: ``rollerctl grasp`` takes it).
+            sim_extra: further sim arguments (``--object-on-table X Y``).
         """
         self.port = port
         self.out = out
@@ -277,7 +279,16 @@ class Processes:
         if start != "grasp":
             common += ["--start", start]
         self.commands = {
-            "sim": [*py, "sim", "--listen", endpoint, "--speed", str(speed), *common],
+            "sim": [
+                *py,
+                "sim",
+                "--listen",
+                endpoint,
+                "--speed",
+                str(speed),
+                *common,
+                *(sim_extra or []),
+            ],
             "controller": [
                 *py,
                 "controller",

@@ -53,6 +53,9 @@ class DrawInSettings:
 
     roller_rate_rad_s: float = 3.0  # roller speed while drawing in (37.5 mm/s at the surface)
     lead_m: float = 2e-3  # the proximals follow the ball this far above its estimated centre
+    #: Fingers 1 and 2's current limit while drawing [N·m]: ~3.6 N per contact, lifting 50 g
+    #: from μ = 0.44 and 200 g from μ = 0.65 (the close effort's 1.8 N: 0.51 and 0.94).
+    squeeze_effort_nm: float = 0.3
     timeout_s: float = 3.0  # not at the grasp's height by then: refused
     lost_lag_rad: float = math.radians(0.3)  # a proximal this close to its target ...
     lost_time_s: float = 0.15  # ... for this long presses on nothing: the ball is lost

@@ -22,14 +22,15 @@ a table: **closing** fingers 1 and 2 with H rollers (finger 3 stays open) until 
 on the ball, its centre fitted to their contact angles; **drawing**: their rollers turn so
 that the contact surfaces move up and lift the ball, the proximals following it (their
 targets touch the ball at its centre estimated each tick, ``lead_m`` above, plus the
-preload), until the centre reaches the HHH grasp's height; then **closing** finger 3 (its H
-roller under the ball) while 1 and 2 keep pressing, and the three-finger fit ends in
+preload, at ``squeeze_effort_nm``), until the centre reaches the HHH grasp's height; then
+**closing** finger 3 (its H roller under the ball, at ``support_effort_nm``) while 1 and 2
+hold the angles that touch the ball plus the preload, and the three-finger fit ends in
 **holding** in HHH. Not at that height within ``timeout_s``, a finger pressing on nothing
 (the ball lost) or the fit no longer matching the ball: refused, the hand opens.
 
 The lifecycle commands the joints itself outside **holding** (:meth:`GraspLifecycle.targets`):
-positions, zero roller rates and the close effort. Pure: the loop gives it the measured
-angles and the elapsed time.
+positions, zero roller rates (the draw-in's while drawing) and the close effort. Pure: the
+loop gives it the measured angles and the elapsed time.
 """
 
 from __future__ import annotations
@@ -394,17 +395,23 @@ class GraspLifecycle:
     def _close_third(self, theta: np.ndarray) -> None:
         """The ball at the grasp's height: rollers stopped, finger 3 closes under it.
 
-        Fingers 1 and 2 stay at their last targets (touching the drawn-in ball, plus the
-        preload): held in position, not following by touch, so that finger 3 pushing the
-        ball cannot walk it sideways between two equal squeezes.
+        Fingers 1 and 2 hold the angles that touch the drawn-in ball, without the preload:
+        it rests on their rollers, whose contacts are now below its centre, and a squeeze
+        from there pushes it up out of them once μ < tan 27° (0.51). Held in position, not
+        following by touch, so that finger 3 pushing the ball cannot walk it sideways
+        between two equal squeezes.
         """
         pose = self.drawing_pose_G
-        targets = self._targets.copy()
+        held = [PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]
+        work = np.array(theta, dtype=float)
+        for _ in range(3):  # from the angles touching 2 mm above (the lead) to the centre
+            work[held] = touching_proximals(self.model, work, self.shape, pose, DRAWING_FINGERS)
         third = tuple(i for i in configuration(self.configuration).used if i not in DRAWING_FINGERS)
         self._close(theta, self.configuration, self.shape, third)
         self.drawing_pose_G = pose
-        held = [PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]
-        self._targets[held] = targets[held]
+        self._targets[held] = (
+            work[held] + self.settings.preload_rad * self._sign[[i - 1 for i in DRAWING_FINGERS]]
+        )
         self.reason = f"drawn in to {1e3 * pose.translation[2]:.1f} mm: closing finger 3"
 
     def targets(self) -> Command:
@@ -417,6 +424,8 @@ class GraspLifecycle:
             raise RuntimeError("GraspLifecycle.targets before the first update")
         efforts = self.model.effort_limit.copy()
         efforts[PROXIMAL_IDX] = self.settings.close_effort_nm
+        if self.state == DRAWING:
+            efforts[[PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]] = self.drawin.squeeze_effort_nm
         if self.pickup_active and self._fingers != DRAWING_FINGERS:  # finger 3 under the ball
             for i in self._fingers:
                 efforts[PROXIMAL_IDX[i - 1]] = self.drawin.support_effort_nm
