@@ -51,6 +51,7 @@ from rollerctl.control.drawin import (
 )
 from rollerctl.control.interface import Command
 from rollerctl.estimation import fit_centre_to_contacts
+from rollerctl.exceptions import ContactError
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel
 from rollerctl.params import FINGERS, NOMINAL_SPHERE
 
@@ -69,6 +70,10 @@ __all__ = [
 OPEN, CLOSING, DRAWING, HOLDING, RELEASING = "open", "closing", "drawing", "holding", "releasing"
 #: The grasp a pick-up ends in: the ball on the H rollers of fingers 1 and 2, finger 3 under it.
 PICKUP_CONFIGURATION = "HHH"
+# The drawing fingers' rows (per-finger arrays) and joint indices (9-vectors).
+_DRAW_ROWS = [i - 1 for i in DRAWING_FINGERS]
+_DRAW_PROXIMALS = [PROXIMAL_IDX[k] for k in _DRAW_ROWS]
+_DRAW_ROLLERS = [ROLLER_IDX[k] for k in _DRAW_ROWS]
 
 
 @dataclass(frozen=True)
@@ -345,7 +350,7 @@ class GraspLifecycle:
         pose = fitted[0]
         self.drawing_pose_G = pose
         self._draw_goal_z_m = float(grasp.object_position_G[2])
-        self._touch_rad = theta[[PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]].copy()
+        self._touch_rad = theta[_DRAW_PROXIMALS].copy()
         self._drawing_s = self._lost_s = 0.0
         self.state = DRAWING
         self.reason = (
@@ -356,21 +361,23 @@ class GraspLifecycle:
     def _draw_step(self, theta: np.ndarray, rate: np.ndarray, elapsed_s: float) -> None:
         """The rollers lift the ball; the proximals follow its estimated centre."""
         d, s, model, shape = self.drawin, self.settings, self.model, self.shape
-        fingers = DRAWING_FINGERS
-        proximals = [PROXIMAL_IDX[i - 1] for i in fingers]
-        rollers = [ROLLER_IDX[i - 1] for i in fingers]
+        fingers, sign = DRAWING_FINGERS, self._sign[_DRAW_ROWS]
         self._drawing_s += elapsed_s
-        lag = self._sign[[i - 1 for i in fingers]] * (self._targets[proximals] - theta[proximals])
+        lag = sign * (self._targets[_DRAW_PROXIMALS] - theta[_DRAW_PROXIMALS])
         self._lost_s = self._lost_s + elapsed_s if lag.min() < d.lost_lag_rad else 0.0
         pose = self.drawing_pose_G
-        # Predicted: the ball rises with the rollers' surfaces (the contacts then correct
-        # the height where they see it: not near the rollers' line, where they are level).
-        up = upward_surface_rate(model, theta, shape, pose, fingers)
-        rise = float(np.mean(up * rate[rollers])) * elapsed_s
-        predicted = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, rise]))
-        pose, gaps = fit_centre_to_contacts(
-            model, theta, shape, predicted, fingers, iterations=2, clear_m=math.inf
-        )
+        try:
+            # Predicted: the ball rises with the rollers' surfaces (the contacts then correct
+            # the height where they see it: not near the rollers' line, where they are level).
+            up = upward_surface_rate(model, theta, shape, pose, fingers)
+            rise = float(np.mean(up * rate[_DRAW_ROLLERS])) * elapsed_s
+            predicted = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, rise]))
+            pose, gaps = fit_centre_to_contacts(
+                model, theta, shape, predicted, fingers, iterations=2, clear_m=math.inf
+            )
+        except ContactError as error:  # no contact geometry for this estimate: not the ball
+            self._refuse(theta, f"the ball was lost while drawing it in ({error})")
+            return
         self.drawing_pose_G = pose
         z = float(pose.translation[2])
         where = f"at {1e3 * z:.1f} mm, the grasp's {1e3 * self._draw_goal_z_m:.1f} mm"
@@ -383,34 +390,34 @@ class GraspLifecycle:
         if self._drawing_s > d.timeout_s:
             self._refuse(theta, f"the ball was not drawn in within {d.timeout_s:g} s ({where})")
             return
-        self._roller_rad_s[rollers] = d.roller_rate_rad_s * np.sign(up)
+        self._roller_rad_s[_DRAW_ROLLERS] = d.roller_rate_rad_s * np.sign(up)
         ahead = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, d.lead_m]))
         work = np.array(theta, dtype=float)
-        work[proximals] = self._touch_rad
+        work[_DRAW_PROXIMALS] = self._touch_rad
         self._touch_rad = touching_proximals(model, work, shape, ahead, fingers)
-        self._targets[proximals] = (
-            self._touch_rad + s.preload_rad * self._sign[[i - 1 for i in fingers]]
-        )
+        self._targets[_DRAW_PROXIMALS] = self._touch_rad + s.preload_rad * sign
 
     def _close_third(self, theta: np.ndarray) -> None:
         """The ball at the grasp's height: rollers stopped, finger 3 closes under it.
 
-        Fingers 1 and 2 hold the angles that touch the drawn-in ball, without the preload:
-        it rests on their rollers, whose contacts are now below its centre, and a squeeze
-        from there pushes it up out of them once μ < tan 27° (0.51). Held in position, not
-        following by touch, so that finger 3 pushing the ball cannot walk it sideways
-        between two equal squeezes.
+        Fingers 1 and 2 hold the angles that touch the drawn-in ball at its centre plus the
+        preload, in position. Not 2 mm above it (the lead): the ball rests on their rollers
+        with the contacts below its centre, and a squeeze from there pushes it up out of
+        them once μ < tan 27° (0.51). Not without the preload either: along their rollers it
+        rolls freely, away from finger 3. Not following by touch: between two equal
+        squeezes finger 3 walks it sideways.
         """
         pose = self.drawing_pose_G
-        held = [PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]
         work = np.array(theta, dtype=float)
         for _ in range(3):  # from the angles touching 2 mm above (the lead) to the centre
-            work[held] = touching_proximals(self.model, work, self.shape, pose, DRAWING_FINGERS)
+            work[_DRAW_PROXIMALS] = touching_proximals(
+                self.model, work, self.shape, pose, DRAWING_FINGERS
+            )
         third = tuple(i for i in configuration(self.configuration).used if i not in DRAWING_FINGERS)
         self._close(theta, self.configuration, self.shape, third)
         self.drawing_pose_G = pose
-        self._targets[held] = (
-            work[held] + self.settings.preload_rad * self._sign[[i - 1 for i in DRAWING_FINGERS]]
+        self._targets[_DRAW_PROXIMALS] = (
+            work[_DRAW_PROXIMALS] + self.settings.preload_rad * self._sign[_DRAW_ROWS]
         )
         self.reason = f"drawn in to {1e3 * pose.translation[2]:.1f} mm: closing finger 3"
 
@@ -418,14 +425,16 @@ class GraspLifecycle:
         """The joints' command outside holding.
 
         Rollers stopped (turning while drawing in); pivots and proximals at their targets;
-        the proximals' effort the close effort (never the grip), the others their limits.
+        the proximals' effort the close effort (never the grip; while drawing, fingers 1 and
+        2 the draw-in's squeeze, and finger 3 closing under the ball its support effort),
+        the others their limits.
         """
         if self._targets is None:
             raise RuntimeError("GraspLifecycle.targets before the first update")
         efforts = self.model.effort_limit.copy()
         efforts[PROXIMAL_IDX] = self.settings.close_effort_nm
         if self.state == DRAWING:
-            efforts[[PROXIMAL_IDX[i - 1] for i in DRAWING_FINGERS]] = self.drawin.squeeze_effort_nm
+            efforts[_DRAW_PROXIMALS] = self.drawin.squeeze_effort_nm
         if self.pickup_active and self._fingers != DRAWING_FINGERS:  # finger 3 under the ball
             for i in self._fingers:
                 efforts[PROXIMAL_IDX[i - 1]] = self.drawin.support_effort_nm
