@@ -39,6 +39,7 @@ __all__ = [
     "DRAWING_FINGERS",
     "DrawInSettings",
     "resting_centre",
+    "rise_rate_m_s",
     "touching_proximals",
     "upward_surface_rate",
 ]
@@ -57,6 +58,9 @@ class DrawInSettings:
     #: from μ = 0.44 and 200 g from μ = 0.65 (the close effort's 1.8 N: 0.51 and 0.94).
     squeeze_effort_nm: float = 0.3
     timeout_s: float = 3.0  # not at the grasp's height by then: refused
+    #: The contact fit sets the height only where both normals rise this much (sin of 20°):
+    #: nearer the rollers' line a 0.3 mm compression would move it > 1 mm.
+    fit_height_sin: float = math.sin(math.radians(20.0))
     lost_lag_rad: float = math.radians(0.3)  # a proximal this close to its target ...
     lost_time_s: float = 0.15  # ... for this long presses on nothing: the ball is lost
     #: Finger 3's current limit closing under the drawn-in ball [N·m] (~0.6 N at its roller:
@@ -94,6 +98,19 @@ def upward_surface_rate(
     return np.array(
         [np.cross(k.axes_G[n], found[i].point_G - k.centres_G[n])[2] for n, i in enumerate(fingers)]
     )
+
+
+def rise_rate_m_s(up_m: np.ndarray, roller_rad_s: np.ndarray, roller_radius_m: float) -> float:
+    """The ball's rise rate [m/s] between counter-rotating rollers, rolling without slip.
+
+    By symmetry the ball does not spin, so its velocity v Z_G meets each roller's surface
+    speed r·ω along the contact's tangent t: v t_z = r ω. With ``up_m`` = r t_z (the
+    upward surface rate per rad/s, :func:`upward_surface_rate`), v = r² ω / up — more
+    than the surfaces' own upward speed up·ω by 1/t_z², 13 % at contacts 20° off the
+    rollers' line.
+    """
+    up = np.where(np.abs(up_m) > 1e-4, up_m, np.copysign(1e-4, up_m))
+    return float(np.mean(roller_radius_m**2 * np.asarray(roller_rad_s) / up))
 
 
 def touching_proximals(

@@ -46,6 +46,7 @@ from rollerctl.contact import ObjectShape, Sphere, contacts
 from rollerctl.control.drawin import (
     DRAWING_FINGERS,
     DrawInSettings,
+    rise_rate_m_s,
     touching_proximals,
     upward_surface_rate,
 )
@@ -370,11 +371,19 @@ class GraspLifecycle:
             # Predicted: the ball rises with the rollers' surfaces (the contacts then correct
             # the height where they see it: not near the rollers' line, where they are level).
             up = upward_surface_rate(model, theta, shape, pose, fingers)
-            rise = float(np.mean(up * rate[_DRAW_ROLLERS])) * elapsed_s
+            rise_m_s = rise_rate_m_s(up, rate[_DRAW_ROLLERS], model.params.roller_radius)
+            rise = rise_m_s * elapsed_s
             predicted = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, rise]))
             pose, gaps = fit_centre_to_contacts(
                 model, theta, shape, predicted, fingers, iterations=2, clear_m=math.inf
             )
+            found = contacts(model, theta, shape, pose, fingers)
+            if min(abs(found[i].normal_G[2]) for i in fingers) < d.fit_height_sin:
+                # near the rollers' line the contacts' compression, over a small vertical
+                # normal, would put the height millimetres off: the prediction's
+                pose = pin.SE3(
+                    pose.rotation, np.append(pose.translation[:2], predicted.translation[2])
+                )
         except ContactError as error:  # no contact geometry for this estimate: not the ball
             self._refuse(theta, f"the ball was lost while drawing it in ({error})")
             return
