@@ -52,7 +52,7 @@ def _table(radius_m: float, offset_m: tuple[float, float] = (0.0, 0.0), **kw) ->
     [(0.02, (0.0, 0.0)), (0.03, (0.0, 0.0)), (0.045, (0.0, 0.0)), (0.03, (-2.0, 2.0))],
 )
 def test_a_ball_on_the_table_is_drawn_up_and_held_with_its_centre_found(radius_m, offset_mm):
-    """Drawn up by 25+ mm in under 7 s, held in HHH, the estimate within 2 mm of the truth."""
+    """Drawn up 25+ mm in under 7 s, held in HHH (estimate within 2 mm), then T_Z within 20 %."""
     loop = _table(radius_m, tuple(1e-3 * v for v in offset_mm))
     start = loop.scene.object_state().position_m.copy()
     grasp = nominal_grasp("HHH", radius_m)
@@ -65,9 +65,12 @@ def test_a_ball_on_the_table_is_drawn_up_and_held_with_its_centre_found(radius_m
     truth = loop.scene.object_state().position_m
     assert truth[2] == pytest.approx(grasp.object_position_G[2], abs=2e-3)  # drawn in
     assert np.linalg.norm(loop.controller.object_pose_G.translation - truth) < 2e-3
-    trace = loop.run(np.zeros(6), 0.5)  # held by the controller: it stays
+    trace = loop.run(np.zeros(6), 0.3)  # held by the controller: it stays
     assert set(trace.status) == {"solved"}
     assert trace.drift_m() < 1e-3
+    trace = loop.run(np.array([0, 0, 0.005, 0, 0, 0]), 0.6)  # and moves it: HHH's T_Z
+    assert set(trace.status) == {"solved"}
+    assert trace.average_twist()[2] == pytest.approx(0.005, rel=0.2)
 
 
 def test_nothing_on_the_table_is_refused_and_the_hand_opens():
