@@ -36,6 +36,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "grasp": ("rollerctl.commands.grasp", "close the hand on the object and wait until it holds"),
     "release": ("rollerctl.commands.grasp:main_release", "let go of the object (hand open)"),
     "open": ("rollerctl.commands.grasp:main_open", "open the hand"),
+    "pickup": (
+        "rollerctl.commands.grasp:main_pickup",
+        "draw a ball up from a table into the grasp (Fig. 8) and wait until it holds",
+    ),
     "monitor": ("rollerctl.commands.monitor", "live table of joints, object and status"),
     "ros": ("rollerctl.ros.adapter", "the hand as a ROS 2 node (rmw_zenoh conventions)"),
     "record": ("rollerctl.ros.record", "record every key of a running system to MCAP"),
@@ -47,6 +51,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "analyze": ("rollerctl.analysis", "model analyses: `analyze dof` derives Table II"),
     "bench": ("rollerctl.commands.bench", "controller tick benchmark against qpsolvers and pink"),
     "evaluate": ("rollerctl.commands.evaluate", "lockstep matrix: balls × motions, transitions"),
+    "pickup-matrix": (
+        "rollerctl.commands.pickup_matrix",
+        "lockstep matrix of the draw-in pick-up: sizes × offsets",
+    ),
     "goals": ("rollerctl.commands.goals", "orientation goals planned and executed in lockstep"),
     "planner": (
         "rollerctl.services.planner",
