@@ -417,3 +417,34 @@ def test_a_residual_that_needs_a_round_trip_ends_the_goal_at_the_floor(planner):
     chased = _drive(chasing, _TiltingPlant(planner), 60.0)
     assert len(chasing.done) > len(executor.done)  # without the floor: a correction visit
     assert chased.state is not ExecutionState.SUCCEEDED or "within" not in chased.reason
+
+
+class _Forgetful(dict):
+    """An executor's record of transitions that keeps nothing (the model's effects only)."""
+
+    def __setitem__(self, key, value) -> None:
+        pass
+
+
+def test_corrections_predict_a_transition_by_what_it_did_before(planner):
+    """A correction's round trip is planned with the transitions it saw: it converges.
+
+    0.7° about Y at every → VVV, unmodelled, and no floor: the first correction is planned
+    with the → VVV seen before, and the goal is reached within its 0.5°. On the model's
+    effects alone, every correction's → VVV adds the 0.7° again: the goal is not reached
+    within the same segments.
+    """
+    goal = OrientationGoal.rotate(AXES_G["RX"], math.pi / 2)
+    settings = ExecutorSettings(round_trip_floor_rad=0.0, max_segments=16)
+    executor = GoalExecutor(planner, goal, settings)
+    out = _drive(executor, _TiltingPlant(planner), 120.0)
+    assert out.state is ExecutionState.SUCCEEDED and out.reason == "goal reached", out.reason
+    assert out.remaining_rad <= goal.tolerance_rad
+    seen = executor.observed[("VVH", "VVV")].rotation_G
+    assert _angle(seen, planner.transitions[("VVH", "VVV")].rotation_G) == pytest.approx(
+        0.7 * DEG, abs=0.05 * DEG
+    )
+    forgetful = GoalExecutor(planner, goal, settings)
+    forgetful.observed = _Forgetful()
+    chased = _drive(forgetful, _TiltingPlant(planner), 120.0)
+    assert chased.state is ExecutionState.ABORTED and "after 16 segments" in chased.reason

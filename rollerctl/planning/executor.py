@@ -30,7 +30,7 @@ import pinocchio as pin
 from rollerctl.control.centre_hold import held_axes
 from rollerctl.exceptions import PlanningError, UnsupportedGoal
 from rollerctl.planning.decomposition import rotation_about
-from rollerctl.planning.effects import CENTRE_STOP_M, centre_twist
+from rollerctl.planning.effects import CENTRE_STOP_M, SegmentEffect, centre_twist
 from rollerctl.planning.goals import (
     Goal,
     OrientationGoal,
@@ -142,6 +142,9 @@ class GoalExecutor:
         self.plan: Plan | None = None
         #: The segments run so far, in order, each with the estimate's pose at its end.
         self.done: list[tuple[Segment, pin.SE3]] = []
+        #: (source, goal) → the latest run of that transition as the pose saw it: every
+        #: re-plan predicts the pair by it instead of the model (:meth:`Planner.plan`).
+        self.observed: dict[tuple[str, str], SegmentEffect] = {}
         self._mode: str | None = None
         self._segment_start_s = 0.0
         self._segment_start_G = pin.SE3.Identity()
@@ -237,6 +240,13 @@ class GoalExecutor:
 
     def _segment_done(self, obs: Observation, segment: Segment) -> ExecutorOutput:
         self.done.append((segment, pin.SE3(obs.object_pose_G)))
+        if isinstance(segment, Transition) and self.plan is not None:
+            start = self._segment_start_G
+            self.observed[(self.plan.start_configuration, segment.to)] = SegmentEffect(
+                obs.object_pose_G.rotation @ start.rotation.T,
+                obs.object_pose_G.translation - start.translation,
+                obs.time_s - self._segment_start_s,
+            )
         out = self._replan(obs, self.plan.segments[1:] if self.plan else None)
         if out.state is ExecutionState.ACTIVE and len(self.done) >= self.settings.max_segments:
             reason = f"not reached after {len(self.done)} segments"
@@ -250,7 +260,7 @@ class GoalExecutor:
         """
         try:
             self.plan = self.planner.plan(
-                obs.object_pose_G, obs.active, self._absolute_goal(), route
+                obs.object_pose_G, obs.active, self._absolute_goal(), route, self.observed
             )
         except UnsupportedGoal as exc:
             return self._end(obs, ExecutionState.ABORTED, f"bad goal: {exc}", bad_goal=True)

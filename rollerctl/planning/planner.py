@@ -23,7 +23,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,21 +115,38 @@ class Planner:
         #: configuration → (its working centre [m] (G), the centre move's model effect).
         self.centres: dict[str, tuple[np.ndarray, SegmentEffect]] = model.centres
 
-    def effect(self, segment: Segment, configuration: str, pose_G: pin.SE3) -> SegmentEffect:
-        """The model's effect of ``segment`` from ``pose_G`` with ``configuration`` in force."""
+    def effect(
+        self,
+        segment: Segment,
+        configuration: str,
+        pose_G: pin.SE3,
+        observed: Mapping[tuple[str, str], SegmentEffect] | None = None,
+    ) -> SegmentEffect:
+        """The effect of ``segment`` from ``pose_G`` with ``configuration`` in force.
+
+        A transition's is the one ``observed`` holds for its pair, else the model's.
+        """
         if isinstance(segment, Transition):
-            return self.transitions[(configuration, segment.to)]
+            pair = (configuration, segment.to)
+            return (observed or {}).get(pair) or self.transitions[pair]
         if isinstance(segment, Centre):
             return centre_effect(segment, pose_G.translation)
         return motion_effect(segment, self.settings.rate_rad_s)
 
     def predict(
-        self, pose_G: pin.SE3, configuration: str, segments: tuple[Segment, ...]
+        self,
+        pose_G: pin.SE3,
+        configuration: str,
+        segments: tuple[Segment, ...],
+        observed: Mapping[tuple[str, str], SegmentEffect] | None = None,
     ) -> list[pin.SE3]:
-        """The object pose after each segment, by the model (``pose_G``: before the first)."""
+        """The object pose after each segment (``pose_G``: before the first).
+
+        ``observed``: transitions' effects to use instead of the model's (:meth:`plan`).
+        """
         out = []
         for s in segments:
-            pose_G = apply(self.effect(s, configuration, pose_G), pose_G)
+            pose_G = apply(self.effect(s, configuration, pose_G, observed), pose_G)
             configuration = s.to if isinstance(s, Transition) else configuration
             out.append(pose_G)
         return out
@@ -140,6 +157,7 @@ class Planner:
         configuration: str,
         goal: Goal,
         route: tuple[Segment, ...] | None = None,
+        observed: Mapping[tuple[str, str], SegmentEffect] | None = None,
     ) -> Plan:
         """The plan of least predicted time from ``pose_G`` in ``configuration`` to ``goal``.
 
@@ -152,6 +170,13 @@ class Planner:
                 its tolerance (a motion left out when it falls below the smallest): a
                 re-plan does not switch routes over the estimate's fraction of a degree
                 between segments. Otherwise, and without it, the full search.
+            observed: (source, goal) → a transition's effect as seen on the object pose
+                (the executor's record of the goal so far): used instead of the model's.
+                What a transition does depends on the grasp it starts from (at R 20 mm the
+                centre drifts along X, which no configuration here holds, and VVH → VVV
+                turns the ball 0.5–0.8° where the model's nominal grasp says 0.24°); the
+                grasp changes little within a goal, so the last effect seen predicts the
+                next one better than the nominal grasp does.
 
         Raises:
             NoPlan: no allowed sequence within the settings' bounds reaches the goal.
@@ -180,24 +205,24 @@ class Planner:
                     c for m in range(len(slots) + 1) for c in itertools.combinations(slots, m)
                 ]
                 best = _fastest(
-                    self._solve_path(path, start_R, target_R, goal.tolerance_rad, subsets)
+                    self._solve_path(path, start_R, target_R, goal.tolerance_rad, observed, subsets)
                 )
         if best is None:
             accept_rad = self.settings.accept_fraction * goal.tolerance_rad
             best = _fastest(
                 c
                 for path in self._paths(configuration, final)
-                for c in self._solve_path(path, start_R, target_R, accept_rad)
+                for c in self._solve_path(path, start_R, target_R, accept_rad, observed)
             )
         if best is None:
             raise NoPlan(configuration, final, initial_error)
         segments = self._with_centres(
-            best.segments, pose_G, configuration, target_p, goal.position_tolerance_m
+            best.segments, pose_G, configuration, target_p, goal.position_tolerance_m, observed
         )
-        end = self.predict(pose_G, configuration, segments)
+        end = self.predict(pose_G, configuration, segments, observed)
         end_R = end[-1].rotation if end else start_R
         time_s = sum(
-            self.effect(s, c, p).duration_s
+            self.effect(s, c, p, observed).duration_s
             for s, c, p in zip(
                 segments,
                 _configurations(configuration, segments),
@@ -247,6 +272,7 @@ class Planner:
         configuration: str,
         target_G: np.ndarray | None,
         tol_m: float,
+        observed: Mapping[tuple[str, str], SegmentEffect] | None,
     ) -> tuple[Segment, ...]:
         """``segments`` with the centre moves: to each working centre, and to the goal's.
 
@@ -267,7 +293,7 @@ class Planner:
                     out.append(centre)
                     pose = apply(self.effect(centre, active, pose), pose)
             out.append(segment)
-            pose = apply(self.effect(segment, active, pose), pose)
+            pose = apply(self.effect(segment, active, pose, observed), pose)
         final = Plan(segments, configuration, 0.0, 0.0).final_configuration
         if self._centre_off(final, pose, target_G, tol_m):
             out.append(Centre(final, tuple(map(float, target_G))))
@@ -293,16 +319,20 @@ class Planner:
         start_R: np.ndarray,
         target_R: np.ndarray,
         accept_rad: float,
+        observed: Mapping[tuple[str, str], SegmentEffect] | None,
         choices: list[tuple[tuple[int, str], ...]] | None = None,
     ) -> Iterator[_Candidate]:
         """The plans along ``path`` within ``accept_rad``, for each choice of motion slots.
 
         A slot is (visit index in ``path``, axis); ``choices`` default: every choice within
-        the settings' bounds.
+        the settings' bounds. ``observed``: as in :meth:`plan`.
         """
         s = self.settings
         n_transitions = len(path) - 1
-        effects = [self.transitions[(a, b)] for a, b in itertools.pairwise(path)]
+        effects = [
+            self.effect(Transition(b), a, pin.SE3.Identity(), observed)
+            for a, b in itertools.pairwise(path)
+        ]
         transition_time_s = sum(e.duration_s for e in effects)
         # after[i]: the product of the transitions after visit i (F_k ⋯ F_{i+1})
         after = [np.eye(3)] * len(path)
