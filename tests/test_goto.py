@@ -35,11 +35,7 @@ class Hand:
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.keys = Keys(f"test/goto{self.port}")
-        self.procs = Processes(self.port, tmp, prefix=self.keys.prefix)
-        self.procs.commands["planner"] = [
-            *(sys.executable, "-m", "rollerctl.cli", "planner"),
-            *("--connect", self.endpoint, "--wait-connect", "--prefix", self.keys.prefix),
-        ]
+        self.procs = Processes(self.port, tmp, prefix=self.keys.prefix, planner=True)
         self.procs.__enter__()
         self.session = open_session(make_config(connect=[self.endpoint]))
         wait_alive(self.session, self.keys, ["sim", "controller", "planner"], timeout_s=90.0)

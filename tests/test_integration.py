@@ -331,7 +331,11 @@ def test_pickup_from_a_table_through_real_processes(tmp_path: Path) -> None:
 
 
 def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> None:
-    """`rollerctl demo`: every segment moves the ball the right way, grasp held, outputs."""
+    """`rollerctl demo`: every segment moves the ball the right way, grasp held, outputs.
+
+    Its goals section first: each goal through the planner succeeded, within 3° and 3 mm of
+    ground truth.
+    """
     import subprocess
     import sys
 
@@ -340,7 +344,7 @@ def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> No
         [sys.executable, "-m", "rollerctl.cli", "demo", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=240,
+        timeout=420,
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     rows = json.loads((out / "results.json").read_text())
@@ -355,7 +359,12 @@ def test_demo_runs_every_configuration_and_holds_the_grasp(tmp_path: Path) -> No
     # stalled leg shortens): the sign and the size within 3×, the figure in the README.
     ratio = fig5["net_rx_rad"] / fig5["predicted_rx_rad"]
     assert 1.0 / 3.0 < ratio < 3.0, fig5
-    for name in ("twist_tracking.png", "contact_sheet.png"):
+    goals = json.loads((out / "goals.json").read_text())
+    assert [g["name"] for g in goals] == ["Z +90°", "X +90°", "Y +90°", "rpy 40/-30/70"]
+    for g in goals:
+        assert g["state"] == "succeeded", g
+        assert g["error_deg"] <= 3.0 and g["centre_mm"] <= 3.0, g
+    for name in ("twist_tracking.png", "contact_sheet.png", "goals.png"):
         assert (out / name).stat().st_size > 10_000
     _assert_recording_reads_back(out / "run.mcap")
 

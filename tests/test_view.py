@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import zenoh
 from browser import CHROMIUM, Browser
@@ -30,7 +31,7 @@ from browser import CHROMIUM, Browser
 from rollerctl import viewer
 from rollerctl.commands import view
 from rollerctl.commands.demo import Processes, free_port
-from rollerctl.messages import ModeCommand, ObjectState, Status, Twist
+from rollerctl.messages import GoalCommand, GoalFeedback, ModeCommand, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,
     Latest,
@@ -153,7 +154,9 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ViewSystem]:
     view_cmd = [sys.executable, "-m", "rollerctl.cli", "view", "--connect", endpoint]
     view_cmd += ["--prefix", keys.prefix, "--port", str(http_port)]
     with contextlib.ExitStack() as stack:
-        stack.enter_context(Processes(zenoh_port, tmp, mode="VVV", prefix=keys.prefix))
+        stack.enter_context(
+            Processes(zenoh_port, tmp, mode="VVV", prefix=keys.prefix, planner=True)
+        )
         with open(tmp / "view.log", "w") as log:
             view = subprocess.Popen(view_cmd, stdout=log, stderr=subprocess.STDOUT)
         stack.callback(_stop, view)
@@ -165,7 +168,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ViewSystem]:
         # The page loads (software WebGL: seconds) while the sim and the controller start.
         browser = Browser(url, tmp / "profile", *WINDOW_PX, devtools_port)
         stack.callback(browser.close)
-        wait_alive(session, keys, ["sim", "controller"], timeout_s=60.0)
+        wait_alive(session, keys, ["sim", "controller", "planner"], timeout_s=60.0)
         assert estimate.wait(10.0) is not None, "no state/object from the controller"
         yield ViewSystem(keys, session, browser, url, estimate, status, tmp)
 
@@ -249,6 +252,50 @@ def test_page_binds_loopback_only_by_default(system: ViewSystem) -> None:
     """Viser alone binds every interface; `rollerctl view` without --host binds 127.0.0.1."""
     port = int(system.url.rsplit(":", 1)[1])
     assert listening_addresses(port) == {"127.0.0.1"}
+
+
+PAGE_TEXT = "document.body.innerText"
+GOAL_BAR = """(() => {
+  const bars = [...document.querySelectorAll('[role=progressbar]')];
+  return bars.length ? Number(bars[0].getAttribute('aria-valuenow')) : null;
+})()"""
+
+
+def test_goal_folder_shows_the_plan_running_then_done(system: ViewSystem) -> None:
+    """A goal through the planner: the page names the running segment, then the goal done.
+
+    +45° about Z (one VVV R_Z, about 1.6 s): while it runs the Goal folder shows it active on
+    segment 1 with the bar part way; at the end succeeded, the segment struck through (its
+    text still there) and the bar full.
+    """
+    _drawn(system, "goal_before")  # the page is up
+    feedback: Latest[GoalFeedback] = Latest(GoalFeedback)
+    sub = system.session.declare_subscriber(system.keys.state_goal, feedback)
+    try:
+        q = pin.Quaternion(pin.exp3(np.array([0.0, 0.0, math.radians(45.0)])))
+        goal = GoalCommand(id="view-goal", orientation=[q.x, q.y, q.z, q.w], frame="relative")
+        MessagePublisher(system.session, system.keys.cmd_goal).put(goal)
+
+        def running() -> bool:
+            text = system.browser.evaluate(PAGE_TEXT) or ""
+            return "view-goal active: segment 1" in text and "VVV RZ +45.0°" in text
+
+        wait_for(running, 20.0, "the running goal on the page", poll_s=0.1)
+        bar = system.browser.evaluate(GOAL_BAR)
+        system.browser.screenshot(system.tmp / "goal_active.png")
+        print(f"goal bar while running: {bar}%")
+        assert bar is not None and 0.0 <= bar < 100.0
+
+        def done() -> bool:
+            return "view-goal succeeded, 1 run" in (system.browser.evaluate(PAGE_TEXT) or "")
+
+        wait_for(done, 30.0, "the goal succeeded on the page", poll_s=0.2)
+        assert feedback.get().state == "succeeded"  # the wire says what the page says
+        assert "VVV RZ +45.0°" in system.browser.evaluate(PAGE_TEXT)
+        assert system.browser.evaluate(GOAL_BAR) == 100.0
+        system.browser.screenshot(system.tmp / "goal_done.png")
+    finally:
+        sub.undeclare()
 
 
 def click_button(label: str) -> str:

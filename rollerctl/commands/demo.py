@@ -2,13 +2,16 @@
 
 Starts ``rollerctl sim`` (listening on a free loopback port) and ``rollerctl controller``
 (connected to it) as separate OS processes, waits for their liveliness tokens, then runs a
-script through every configuration of Table II. The controller runs on its odometry alone;
+script: first, with ``--goals`` (the default), orientation goals sent to ``rollerctl planner``
+(a third process) while the hand holds the ball in VVV
+(:mod:`rollerctl.commands.demo_goals`), then twists through every configuration of Table II.
+The controller runs on its odometry alone;
 the sim's ground truth (``sim/object``) only measures. For each segment the table gives the
 commanded and achieved twist component, the error, the drift of the ball's centre off the
 commanded motion, and whether the grasp held. Plots of commanded vs achieved twist and a
-contact sheet of the hand in each configuration go to ``--out``. Exit status 1 if the grasp
-was lost or the controller reported a fault during a segment, 2 if the processes did not
-come up.
+contact sheet of the hand in each configuration go to ``--out``, with the goals' table and
+plot. Exit status 1 if the grasp was lost, the controller reported a fault during a segment
+or a goal did not pass, 2 if the processes did not come up.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from rollerctl.arguments import Parser, output_dir, positive_float
+from rollerctl.commands.demo_goals import render_goals_table, run_goals, write_goals_plot
 from rollerctl.commands.grasp import follow
 from rollerctl.exceptions import MissingOptionalDependency
 from rollerctl.messages import (
@@ -252,8 +256,9 @@ class Processes:
         radius_m: float | None = None,
         start: str = "grasp",
         sim_extra: list[str] | None = None,
+        planner: bool = False,
     ) -> None:
-        """Commands for the sim and controller (and the recorder) on one loopback port.
+        """Commands for the sim and controller (the recorder, the planner) on one loopback port.
 
         Args:
             port: the sim listens on ``tcp/127.0.0.1:port``, the others connect to it.
@@ -267,6 +272,7 @@ class Processes:
             start: "grasp" (both start in ``mode``'s grasp) or "open" (the hand open, the
                 ball on its stand: ``rollerctl grasp`` takes it).
             sim_extra: further sim arguments (``--object-on-table X Y``).
+            planner: also run ``rollerctl planner`` (goals on ``cmd/goal``).
         """
         self.port = port
         self.out = out
@@ -297,6 +303,11 @@ class Processes:
                 *(extra or []),
             ],
         }
+        if planner:
+            self.commands["planner"] = [
+                *py, "planner", "--connect", endpoint, "--wait-connect", "--prefix", prefix,
+                *([] if radius_m is None else ["--radius", str(radius_m)]),
+            ]  # fmt: skip
         if record:  # every key as ROS 2 messages (docs/ros2.md); SIGTERM finishes the file
             self.commands["record"] = [
                 *py, "record", "--out", str(out / "run.mcap"), "--connect", endpoint,
@@ -339,14 +350,17 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
     extra = ["--rate", str(args.rate)]
     snapshots: dict[str, tuple[dict[str, float], ObjectState]] = {}
     lifecycle: dict[str, str] = {}
+    goals = []
+    components = ["sim", "controller", *(["planner"] if args.goals else [])]
     with Processes(
-        port, out, args.speed, extra, prefix=args.prefix, record=args.record, start="open"
-    ) as procs:
+        port, out, args.speed, extra, prefix=args.prefix, record=args.record, start="open",
+        planner=args.goals,
+    ) as procs:  # fmt: skip
         config = make_config(connect=[f"tcp/127.0.0.1:{port}"])
         with open_session(config) as session:
-            _progress(f"sim and controller starting on tcp/127.0.0.1:{port} ...")
+            _progress(f"{', '.join(components)} starting on tcp/127.0.0.1:{port} ...")
             try:
-                wait_alive(session, keys, ["sim", "controller"], timeout_s=args.startup_timeout)
+                wait_alive(session, keys, components, timeout_s=args.startup_timeout)
             except NotAliveError as error:
                 raise SystemExit(f"demo: {error}; see {out}/*.log") from error
             truth, _s1 = subscribe_latest(session, keys.sim_object, ObjectState)
@@ -374,6 +388,9 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
             time.sleep(0.5)  # the controller settles on the found grasp
             start_G = np.array(truth.get().position)
             taken = estimate.wait(5.0)
+            if args.goals:
+                _progress("goals: the planner turns the ball (cmd/goal) ...")
+                goals = run_goals(session, keys, truth, _progress)
             results: list[Result] = []
             mode = "VVV"
             for n, seg in enumerate(SCRIPT, 1):
@@ -414,7 +431,9 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
             )
             _progress(lifecycle["release"])
             _capture(snapshots, "released", joints.get(), truth.get(), (stand_G, 0.0))
-    return results, {"snapshots": snapshots, "status": last_status, "lifecycle": lifecycle}
+    return results, {
+        "snapshots": snapshots, "status": last_status, "lifecycle": lifecycle, "goals": goals,
+    }  # fmt: skip
 
 
 def _return_along_y(
@@ -562,6 +581,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--transition-s", type=positive_float, default=2.5, help="mode change [s]")
     p.add_argument("--startup-timeout", type=positive_float, default=60.0, help="[s]")
     p.add_argument(
+        "--goals",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="run the goals section through `rollerctl planner` first (default: yes)",
+    )
+    p.add_argument(
         "--record",
         action=argparse.BooleanOptionalAction,
         default=importlib.util.find_spec("mcap") is not None,
@@ -578,7 +603,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     out = Path(args.out)
     os.environ.setdefault("PYTHONUNBUFFERED", "1")
-    print(f"rollerctl demo: {len(SCRIPT)} segments through every configuration of Table II")
+    print(
+        f"rollerctl demo: {'orientation goals, then ' if args.goals else ''}"
+        f"{len(SCRIPT)} segments through every configuration of Table II"
+    )
     try:
         results, extra = run_script(args, out)
     except SystemExit as error:
@@ -586,6 +614,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print()
     print(render_table(results))
+    goals = extra["goals"]
+    if goals:
+        print()
+        print(render_goals_table(goals))
+        keep_goal = (
+            "name", "rotation_deg", "state", "reason", "plan", "segments", "time_s",
+            "error_deg", "centre_mm", "estimate_deg",
+        )  # fmt: skip
+        rows_goal = [{k: getattr(g, k) for k in keep_goal} for g in goals]
+        (out / "goals.json").write_text(json.dumps(rows_goal, indent=1))
     keep = (
         "label", "mode", "axis", "commanded", "achieved", "error_pct", "drift_mm", "held",
         "controller",
@@ -594,6 +632,8 @@ def main(argv: list[str] | None = None) -> int:
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     for path in write_plots(results, extra["snapshots"], out):
         print(f"wrote {path}")
+    if goals:
+        print(f"wrote {write_goals_plot(goals, out)}")
     from rollerctl.params import HAND, NOMINAL_SPHERE
 
     fig5 = fig5_summary(results, NOMINAL_SPHERE.radius, HAND.roller_radius)
@@ -618,7 +658,10 @@ def main(argv: list[str] | None = None) -> int:
     dropped = "NOT on its stand" in extra["lifecycle"].get("release", "")
     if dropped:
         print("the released ball is NOT on its stand")
-    if lost or faults or dropped:
+    failed_goals = [g.name for g in goals if not g.passed]
+    if failed_goals:
+        print(f"goals NOT reached within the bounds: {', '.join(failed_goals)}")
+    if lost or faults or dropped or failed_goals:
         return 1
     print("grasp held through every segment")
     return 0

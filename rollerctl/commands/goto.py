@@ -42,7 +42,7 @@ from rollerctl.transport import (
     open_session,
 )
 
-__all__ = ["POLL_S", "build_parser", "goal_from_args", "main", "progress_line"]
+__all__ = ["POLL_S", "build_parser", "goal_from_args", "main", "progress_fraction", "progress_line"]
 
 POLL_S = 0.05  # [s]
 RESEND_S = 0.5  # [s] the goal is re-sent until the planner accepts it
@@ -131,10 +131,20 @@ def goal_from_args(args: argparse.Namespace) -> GoalCommand:
         raise UsageError(f"bad goal ({error.reason}): {error.detail}") from None
 
 
+def progress_fraction(fb: GoalFeedback, total_s: float) -> float:
+    """How far a goal is, 0–1, by predicted time: ``total_s`` its first plan's time [s].
+
+    1 only once it succeeded (a goal running late stays at 0.99).
+    """
+    if fb.state == "succeeded":
+        return 1.0
+    done = 1.0 - fb.time_left_s / total_s if total_s > 0 else 0.0
+    return min(max(done, 0.0), 0.99)
+
+
 def progress_line(fb: GoalFeedback, total_s: float, width: int = 20) -> str:
     """One line of progress: a bar by predicted time, the segment, what is left."""
-    done = 1.0 - fb.time_left_s / total_s if total_s > 0 else 0.0
-    done = min(max(done, 0.0), 1.0)
+    done = progress_fraction(fb, total_s)
     bar = "#" * round(done * width) + "-" * (width - round(done * width))
     left = f"{math.degrees(fb.remaining_rad):.1f}° {1e3 * fb.remaining_m:.1f} mm left"
     segment = f"segment {fb.segments_done + 1}: {fb.running}" if fb.running else fb.state

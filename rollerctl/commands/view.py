@@ -7,12 +7,15 @@ Usage::
 
 Serves a web page (viser) at ``http://HOST:PORT`` that draws, from the wire alone
 (``state/joints``, ``state/object``, ``sim/object``, ``cmd/twist``, ``cmd/mode``,
-``status/*``), the hand at the measured joint angles, the estimated and the true object,
-the contacts and the twists (:mod:`rollerctl.viewer`), and lists the configuration and the
-components' status. The control panel publishes ``cmd/mode`` (one button per configuration)
-and, while *drive* is on, the sliders' twist on ``cmd/twist`` at :data:`TWIST_RATE_HZ` (the
-controller's watchdog stops the object 0.2 s after the last one); *stop* zeroes the sliders,
-turns drive off and sends zero twists. Drive turns off by itself when the last browser tab
+``status/*``, ``state/goal``), the hand at the measured joint angles, the estimated and the
+true object, the contacts and the twists (:mod:`rollerctl.viewer`), and lists the
+configuration and the components' status. The *Goal* folder follows ``rollerctl planner``'s
+goal (:class:`GoalProgress`): its state, a progress bar by predicted time, the plan with the
+segments done struck through and the running one in bold, what is left. The control panel
+publishes ``cmd/mode`` (one button per configuration) and, while *drive* is on, the
+sliders' twist on ``cmd/twist`` at :data:`TWIST_RATE_HZ` (the controller's watchdog stops
+the object 0.2 s after the last one); *stop* zeroes the sliders, turns drive off and sends
+zero twists. Drive turns off by itself when the last browser tab
 disconnects. With no browser connected nothing is drawn (the subscriptions stay).
 
 The page binds 127.0.0.1 unless ``--host`` says otherwise (viser's own default is every
@@ -37,9 +40,11 @@ import time
 from typing import TYPE_CHECKING
 
 from rollerctl.arguments import Parser
+from rollerctl.commands.goto import progress_fraction
 from rollerctl.configurations import MODES
 from rollerctl.exceptions import MissingOptionalDependency, ValidationError
 from rollerctl.messages import (
+    GoalFeedback,
     JointState,
     ModeCommand,
     ObjectState,
@@ -69,6 +74,7 @@ __all__ = [
     "TEXT_EVERY_FRAMES",
     "TWIST_RATE_HZ",
     "ControlPanel",
+    "GoalProgress",
     "View",
     "build_parser",
     "main",
@@ -190,6 +196,52 @@ class ControlPanel:
             self.stop()
 
 
+class GoalProgress:
+    """What the *Goal* folder shows of ``state/goal``: one goal at a time, its history.
+
+    ``state/goal`` carries the latest plan (the running segment first) and how many
+    segments have run; the segments that ended are remembered here as the count grows, and
+    the bar's total is the first plan's predicted time (as ``rollerctl goto`` shows it).
+    """
+
+    def __init__(self) -> None:
+        self.id = ""
+        self.total_s = 0.0
+        self.done: list[str] = []
+        self._running = ""
+        self._count = 0
+
+    def update(self, fb: GoalFeedback | None) -> tuple[float, str]:
+        """The bar's fraction (0–1) and the markdown for the latest feedback."""
+        if fb is None:
+            return 0.0, "no goal on state/goal yet (`rollerctl goto`, the planner)"
+        if fb.id != self.id:
+            self.id, self.total_s, self.done, self._running, self._count = fb.id, 0.0, [], "", 0
+        if fb.state == "active" and self.total_s == 0.0:
+            self.total_s = fb.time_left_s
+        if fb.segments_done > self._count and self._running:  # some ended between updates
+            self.done += ["…"] * (fb.segments_done - self._count - 1) + [self._running]
+        self._count = max(self._count, fb.segments_done)
+        self._running = fb.running or self._running
+        rest = fb.plan[1:] if fb.running else fb.plan
+        plan = [f"~~{s}~~" for s in self.done]
+        plan += [f"**{fb.running}**"] if fb.running else []
+        plan += list(rest)
+        left = (
+            f"{math.degrees(fb.remaining_rad):.1f}° and {1e3 * fb.remaining_m:.1f} mm left, "
+            f"~{fb.time_left_s:.0f} s"
+        )
+        lines = [
+            f"**goal** `{fb.id}` **{fb.state}**"
+            + (f": segment {fb.segments_done + 1}" if fb.running else f", {fb.segments_done} run"),
+            "",
+            left + (f"  \n{fb.reason}" if fb.reason else ""),
+            "",
+            "**plan** " + (", ".join(plan) or "—"),
+        ]
+        return progress_fraction(fb, self.total_s), "\n".join(lines)
+
+
 class View:
     """The view's subscriptions, scene and panel, and the counters of ``status/view``."""
 
@@ -210,12 +262,17 @@ class View:
         self.truth = node.latest(k.sim_object, ObjectState)
         self.commanded = node.latest(k.cmd_twist, Twist)
         self.mode = node.latest(k.cmd_mode, ModeCommand)
+        self.goal = node.latest(k.state_goal, GoalFeedback)
+        self.goal_progress = GoalProgress()
         self.statuses: LatestByKey[Status] = LatestByKey(Status, node.rejects)
         node.subscribe(k.status_all, self.statuses)
         if not self.args.no_control:
             self.panel = ControlPanel(
                 server, node.publisher(k.cmd_twist), node.publisher(k.cmd_mode)
             )
+        with server.gui.add_folder("Goal (state/goal)"):
+            self._goal_bar = server.gui.add_progress_bar(0.0, animated=False)
+            self._goal_text = server.gui.add_markdown("no goal yet")
         with server.gui.add_folder("Status"):
             self._text = server.gui.add_markdown("starting")
             server.gui.add_markdown(scene.legend())
@@ -250,6 +307,9 @@ class View:
                 estimate,
                 now_s,
             )
+            fraction, text = self.goal_progress.update(self.goal.get())
+            self._goal_bar.value = 100.0 * fraction
+            self._goal_text.content = text
 
     def run(self, node: Node) -> None:
         """Redraw at ``--rate`` while a browser watches, drive the panel, until SIGTERM."""
