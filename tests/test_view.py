@@ -404,3 +404,30 @@ def test_a_failed_websocket_handshake_is_one_warning_line() -> None:
     assert logging.Formatter().format(record) == (
         "opening handshake failed: connection closed while reading HTTP request line"
     )
+
+
+def test_goal_progress_remembers_the_segments_run() -> None:
+    """The Goal folder's text from a sequence of state/goal: done struck, running bold."""
+    progress = view.GoalProgress()
+    assert progress.update(None)[0] == 0.0
+    plan = ["→ VVH", "VVH centre → (+0.0, +0.0, +90.0) mm", "VVH RX +20.0°", "→ VVV"]
+
+    def fb(done: int, state: str = "active", left_s: float = 4.0) -> GoalFeedback:
+        rest = plan[done:]
+        running = rest[0] if state == "active" else ""
+        return GoalFeedback(
+            id="g1", state=state, plan=rest, running=running, segments_done=done,
+            time_left_s=left_s,
+        )  # fmt: skip
+
+    fraction, text = progress.update(fb(0, left_s=8.0))
+    assert fraction == 0.0 and "segment 1" in text and "**→ VVH**" in text
+    fraction, text = progress.update(fb(2, left_s=2.0))  # one segment ended unseen
+    assert fraction == pytest.approx(0.75)
+    assert "~~→ VVH~~, ~~…~~, **VVH RX +20.0°**, → VVV" in text
+    fraction, _ = progress.update(fb(3, left_s=0.0))
+    assert fraction == 0.99  # running late: not full until it succeeded
+    fraction, text = progress.update(fb(4, "succeeded", 0.0))
+    assert fraction == 1.0 and "succeeded**, 4 run" in text and "~~→ VVV~~" in text
+    _, text = progress.update(GoalFeedback(id="g2", state="accepted"))
+    assert "g2" in text and "~~" not in text  # a new goal starts a new history

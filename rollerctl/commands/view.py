@@ -220,7 +220,7 @@ class GoalProgress:
         if fb.state == "active" and self.total_s == 0.0:
             self.total_s = fb.time_left_s
         if fb.segments_done > self._count and self._running:  # some ended between updates
-            self.done += ["…"] * (fb.segments_done - self._count - 1) + [self._running]
+            self.done += [self._running] + ["…"] * (fb.segments_done - self._count - 1)
         self._count = max(self._count, fb.segments_done)
         self._running = fb.running or self._running
         rest = fb.plan[1:] if fb.running else fb.plan
