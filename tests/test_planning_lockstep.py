@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rollerctl.commands.goals import execute_in_lockstep
+from rollerctl.commands.goals import execute_in_lockstep, random_goals
 from rollerctl.contact import Sphere
 from rollerctl.control.centre_hold import held_axes
 from rollerctl.params import NOMINAL_SPHERE
@@ -146,4 +146,16 @@ def test_goal_reached_in_the_simulation(planner, axis, degrees):
     assert run.state == ExecutionState.SUCCEEDED.value, run.reason
     assert run.error_deg <= math.degrees(GOAL_BOUND_RAD), run
     assert run.centre_error_mm <= GOAL_BOUND_M * 1e3, run
+    assert loop.controller.active == "VVV" and loop.controller.fault is None
+
+
+@pytest.mark.slow
+def test_corrections_converge_at_20_mm():
+    """R 20 mm, the matrix's random11: within 3° and 3 mm of ground truth (~30 s alone).
+
+    On the model's transition effects alone it aborted after 24 segments, 69.5° off.
+    """
+    name, goal = random_goals(20, 0)[11]
+    run, loop = execute_in_lockstep(Planner(Sphere(0.02)), goal, name)
+    assert run.success, run
     assert loop.controller.active == "VVV" and loop.controller.fault is None
