@@ -95,6 +95,22 @@ def test_segment_effects_match_the_simulation(planner, names):
 
     Within 2° and 2 mm, each from the grasp the previous one left.
     """
+    _assert_chain_matches(planner, names)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("radius_m", [0.02, 0.045])
+def test_segment_effects_match_the_simulation_at_20_and_45_mm(radius_m):
+    """The VVH chain at the smallest and largest sphere, within the same 2° and 2 mm.
+
+    (VVV → HHx at 45 mm is 2.1° and 2.2 mm off: docs/planning.md.)
+    """
+    _assert_chain_matches(Planner(Sphere(radius_m)), ("VVH", "centre", "RX+30", "VVV", "RZ-30"))
+
+
+def _assert_chain_matches(planner: Planner, names: tuple[str, ...]) -> None:
+    """Run the named segments in lockstep from VVV; each within the bound of the model's."""
+    radius_m = planner.shape.radius_m
     centre_G = tuple(map(float, planner.centres["VVH"][0]))
     by_name = {
         "VVH": Transition("VVH"),
@@ -105,7 +121,7 @@ def test_segment_effects_match_the_simulation(planner, names):
         "RZ-30": Motion("VVV", "RZ", -30 * DEG),
     }
     segments = [by_name[n] for n in names]
-    loop = Lockstep("VVV", radius_m=R)
+    loop = Lockstep("VVV", radius_m=radius_m)
     loop.run(np.zeros(6), 0.1)
     configuration = "VVV"
     for segment in segments:
