@@ -12,10 +12,11 @@ along the configuration's pure translations until the estimate's centre is withi
 orientation the model gives for it from where it started: the rotation rate is the planned
 one far from the end and proportional to what is left near it (never past it); it ends
 when the rest about its axis is below ``stop_rad``. After every segment the rest of the goal
-is re-planned from the estimate; the goal succeeds when the plan is empty (within its
-tolerance, in its final configuration). It aborts, with the reason, on a controller fault,
-a configuration not in force, a segment past its time, no progress, no plan, or too many
-segments: never a silent stop.
+is re-planned from the estimate, each transition predicted by its latest run in this goal
+as the pose saw it (:attr:`GoalExecutor.observed`) once it has run; the goal succeeds when
+the plan is empty (within its tolerance, in its final configuration). It aborts, with the
+reason, on a controller fault, a configuration not in force, a segment past its time, no
+progress, no plan, or too many segments: never a silent stop.
 """
 
 from __future__ import annotations
