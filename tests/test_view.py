@@ -286,11 +286,14 @@ def test_goal_folder_shows_the_plan_running_then_done(system: ViewSystem) -> Non
         print(f"goal bar while running: {bar}%")
         assert bar is not None and 0.0 <= bar < 100.0
 
-        def done() -> bool:
-            return "view-goal succeeded, 1 run" in (system.browser.evaluate(PAGE_TEXT) or "")
+        def ended() -> bool:
+            text = system.browser.evaluate(PAGE_TEXT) or ""
+            return any(f"view-goal {state}," in text for state in ("succeeded", "aborted"))
 
-        wait_for(done, 30.0, "the goal succeeded on the page", poll_s=0.2)
-        assert feedback.get().state == "succeeded"  # the wire says what the page says
+        wait_for(ended, 30.0, "the goal's end on the page", poll_s=0.2)
+        end = feedback.get()
+        assert end.state == "succeeded", end.reason
+        assert "view-goal succeeded, 1 run" in system.browser.evaluate(PAGE_TEXT)
         assert "VVV RZ +45.0°" in system.browser.evaluate(PAGE_TEXT)
         assert system.browser.evaluate(GOAL_BAR) == 100.0
         system.browser.screenshot(system.tmp / "goal_done.png")
