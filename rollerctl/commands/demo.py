@@ -34,6 +34,7 @@ import pinocchio as pin
 from rollerctl.arguments import Parser, output_dir, positive_float
 from rollerctl.commands.demo_goals import render_goals_table, run_goals, write_goals_plot
 from rollerctl.commands.grasp import follow
+from rollerctl.controller_status import parse
 from rollerctl.exceptions import MissingOptionalDependency
 from rollerctl.messages import (
     GraspCommand,
@@ -391,6 +392,12 @@ def run_script(args: argparse.Namespace, out: Path) -> tuple[list[Result], dict]
             if args.goals:
                 _progress("goals: the planner turns the ball (cmd/goal) ...")
                 goals = run_goals(session, keys, truth, _progress)
+                now = status.get()
+                parsed = parse(now) if now is not None else None
+                if parsed is not None and parsed.goal != "VVV":  # a goal ended elsewhere
+                    _progress(f"configuration {parsed.goal} -> VVV")
+                    mode_pub.put(ModeCommand(mode="VVV"))
+                    _hold(twist_pub, args.transition_s)
             results: list[Result] = []
             mode = "VVV"
             for n, seg in enumerate(SCRIPT, 1):
