@@ -194,6 +194,56 @@ def _drawn(system: ViewSystem, name: str) -> np.ndarray:
     return wait_for(ready, 60.0, f"the hand and the ball drawn ({name}.png)", poll_s=0.5)[0]
 
 
+PAGE_TEXT = "document.body.innerText"
+GOAL_BAR = """(() => {
+  const bars = [...document.querySelectorAll('[role=progressbar]')];
+  return bars.length ? Number(bars[0].getAttribute('aria-valuenow')) : null;
+})()"""
+
+
+def test_goal_folder_shows_the_plan_running_then_done(system: ViewSystem) -> None:
+    """A goal through the planner: the page names the running segment, then the goal done.
+
+    Runs first, on the ball where the grasp put it (the twist test after it pushes the ball
+    15 mm along Y, where fingers 1 and 2 may lose it).
+
+    +45° about Z (one VVV R_Z, about 1.6 s): while it runs the Goal folder shows it active on
+    segment 1 with the bar part way; at the end succeeded, the segment struck through (its
+    text still there) and the bar full.
+    """
+    _drawn(system, "goal_before")  # the page is up
+    feedback: Latest[GoalFeedback] = Latest(GoalFeedback)
+    sub = system.session.declare_subscriber(system.keys.state_goal, feedback)
+    try:
+        q = pin.Quaternion(pin.exp3(np.array([0.0, 0.0, math.radians(45.0)])))
+        goal = GoalCommand(id="view-goal", orientation=[q.x, q.y, q.z, q.w], frame="relative")
+        MessagePublisher(system.session, system.keys.cmd_goal).put(goal)
+
+        def running() -> bool:
+            text = system.browser.evaluate(PAGE_TEXT) or ""
+            return "view-goal active: segment 1" in text and "VVV RZ +45.0°" in text
+
+        wait_for(running, 20.0, "the running goal on the page", poll_s=0.1)
+        bar = system.browser.evaluate(GOAL_BAR)
+        system.browser.screenshot(system.tmp / "goal_active.png")
+        print(f"goal bar while running: {bar}%")
+        assert bar is not None and 0.0 <= bar < 100.0
+
+        def ended() -> bool:
+            text = system.browser.evaluate(PAGE_TEXT) or ""
+            return any(f"view-goal {state}," in text for state in ("succeeded", "aborted"))
+
+        wait_for(ended, 30.0, "the goal's end on the page", poll_s=0.2)
+        end = feedback.get()
+        assert end.state == "succeeded", end.reason
+        assert "view-goal succeeded, 1 run" in system.browser.evaluate(PAGE_TEXT)
+        assert "VVV RZ +45.0°" in system.browser.evaluate(PAGE_TEXT)
+        assert system.browser.evaluate(GOAL_BAR) == 100.0
+        system.browser.screenshot(system.tmp / "goal_done.png")
+    finally:
+        sub.undeclare()
+
+
 def test_page_draws_the_hand_and_the_ball_follows_a_twist(system: ViewSystem) -> None:
     """Screenshot, T_Y +10 mm/s over Zenoh until 15 mm, screenshot: the ball moved as predicted."""
     t0 = time.monotonic()
@@ -252,53 +302,6 @@ def test_page_binds_loopback_only_by_default(system: ViewSystem) -> None:
     """Viser alone binds every interface; `rollerctl view` without --host binds 127.0.0.1."""
     port = int(system.url.rsplit(":", 1)[1])
     assert listening_addresses(port) == {"127.0.0.1"}
-
-
-PAGE_TEXT = "document.body.innerText"
-GOAL_BAR = """(() => {
-  const bars = [...document.querySelectorAll('[role=progressbar]')];
-  return bars.length ? Number(bars[0].getAttribute('aria-valuenow')) : null;
-})()"""
-
-
-def test_goal_folder_shows_the_plan_running_then_done(system: ViewSystem) -> None:
-    """A goal through the planner: the page names the running segment, then the goal done.
-
-    +45° about Z (one VVV R_Z, about 1.6 s): while it runs the Goal folder shows it active on
-    segment 1 with the bar part way; at the end succeeded, the segment struck through (its
-    text still there) and the bar full.
-    """
-    _drawn(system, "goal_before")  # the page is up
-    feedback: Latest[GoalFeedback] = Latest(GoalFeedback)
-    sub = system.session.declare_subscriber(system.keys.state_goal, feedback)
-    try:
-        q = pin.Quaternion(pin.exp3(np.array([0.0, 0.0, math.radians(45.0)])))
-        goal = GoalCommand(id="view-goal", orientation=[q.x, q.y, q.z, q.w], frame="relative")
-        MessagePublisher(system.session, system.keys.cmd_goal).put(goal)
-
-        def running() -> bool:
-            text = system.browser.evaluate(PAGE_TEXT) or ""
-            return "view-goal active: segment 1" in text and "VVV RZ +45.0°" in text
-
-        wait_for(running, 20.0, "the running goal on the page", poll_s=0.1)
-        bar = system.browser.evaluate(GOAL_BAR)
-        system.browser.screenshot(system.tmp / "goal_active.png")
-        print(f"goal bar while running: {bar}%")
-        assert bar is not None and 0.0 <= bar < 100.0
-
-        def ended() -> bool:
-            text = system.browser.evaluate(PAGE_TEXT) or ""
-            return any(f"view-goal {state}," in text for state in ("succeeded", "aborted"))
-
-        wait_for(ended, 30.0, "the goal's end on the page", poll_s=0.2)
-        end = feedback.get()
-        assert end.state == "succeeded", end.reason
-        assert "view-goal succeeded, 1 run" in system.browser.evaluate(PAGE_TEXT)
-        assert "VVV RZ +45.0°" in system.browser.evaluate(PAGE_TEXT)
-        assert system.browser.evaluate(GOAL_BAR) == 100.0
-        system.browser.screenshot(system.tmp / "goal_done.png")
-    finally:
-        sub.undeclare()
 
 
 def click_button(label: str) -> str:
