@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rollerctl.commands.goals import execute_in_lockstep
+from rollerctl.commands.goals import execute_in_lockstep, random_goals
 from rollerctl.contact import Sphere
 from rollerctl.control.centre_hold import held_axes
 from rollerctl.params import NOMINAL_SPHERE
@@ -95,6 +95,22 @@ def test_segment_effects_match_the_simulation(planner, names):
 
     Within 2° and 2 mm, each from the grasp the previous one left.
     """
+    _assert_chain_matches(planner, names)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("radius_m", [0.02, 0.045])
+def test_segment_effects_match_the_simulation_at_20_and_45_mm(radius_m):
+    """The VVH chain at the smallest and largest sphere, within the same 2° and 2 mm.
+
+    (VVV → HHx at 45 mm is 2.1° and 2.2 mm off: docs/planning.md.)
+    """
+    _assert_chain_matches(Planner(Sphere(radius_m)), ("VVH", "centre", "RX+30", "VVV", "RZ-30"))
+
+
+def _assert_chain_matches(planner: Planner, names: tuple[str, ...]) -> None:
+    """Run the named segments in lockstep from VVV; each within the bound of the model's."""
+    radius_m = planner.shape.radius_m
     centre_G = tuple(map(float, planner.centres["VVH"][0]))
     by_name = {
         "VVH": Transition("VVH"),
@@ -105,7 +121,7 @@ def test_segment_effects_match_the_simulation(planner, names):
         "RZ-30": Motion("VVV", "RZ", -30 * DEG),
     }
     segments = [by_name[n] for n in names]
-    loop = Lockstep("VVV", radius_m=R)
+    loop = Lockstep("VVV", radius_m=radius_m)
     loop.run(np.zeros(6), 0.1)
     configuration = "VVV"
     for segment in segments:
@@ -146,4 +162,16 @@ def test_goal_reached_in_the_simulation(planner, axis, degrees):
     assert run.state == ExecutionState.SUCCEEDED.value, run.reason
     assert run.error_deg <= math.degrees(GOAL_BOUND_RAD), run
     assert run.centre_error_mm <= GOAL_BOUND_M * 1e3, run
+    assert loop.controller.active == "VVV" and loop.controller.fault is None
+
+
+@pytest.mark.slow
+def test_corrections_converge_at_20_mm():
+    """R 20 mm, the matrix's random11: within 3° and 3 mm of ground truth (~30 s alone).
+
+    On the model's transition effects alone it aborted after 24 segments, 69.5° off.
+    """
+    name, goal = random_goals(20, 0)[11]
+    run, loop = execute_in_lockstep(Planner(Sphere(0.02)), goal, name)
+    assert run.success, run
     assert loop.controller.active == "VVV" and loop.controller.fault is None

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import zenoh
 from browser import CHROMIUM, Browser
@@ -30,7 +31,7 @@ from browser import CHROMIUM, Browser
 from rollerctl import viewer
 from rollerctl.commands import view
 from rollerctl.commands.demo import Processes, free_port
-from rollerctl.messages import ModeCommand, ObjectState, Status, Twist
+from rollerctl.messages import GoalCommand, GoalFeedback, ModeCommand, ObjectState, Status, Twist
 from rollerctl.transport import (
     Keys,
     Latest,
@@ -153,7 +154,9 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ViewSystem]:
     view_cmd = [sys.executable, "-m", "rollerctl.cli", "view", "--connect", endpoint]
     view_cmd += ["--prefix", keys.prefix, "--port", str(http_port)]
     with contextlib.ExitStack() as stack:
-        stack.enter_context(Processes(zenoh_port, tmp, mode="VVV", prefix=keys.prefix))
+        stack.enter_context(
+            Processes(zenoh_port, tmp, mode="VVV", prefix=keys.prefix, planner=True)
+        )
         with open(tmp / "view.log", "w") as log:
             view = subprocess.Popen(view_cmd, stdout=log, stderr=subprocess.STDOUT)
         stack.callback(_stop, view)
@@ -165,7 +168,7 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ViewSystem]:
         # The page loads (software WebGL: seconds) while the sim and the controller start.
         browser = Browser(url, tmp / "profile", *WINDOW_PX, devtools_port)
         stack.callback(browser.close)
-        wait_alive(session, keys, ["sim", "controller"], timeout_s=60.0)
+        wait_alive(session, keys, ["sim", "controller", "planner"], timeout_s=60.0)
         assert estimate.wait(10.0) is not None, "no state/object from the controller"
         yield ViewSystem(keys, session, browser, url, estimate, status, tmp)
 
@@ -189,6 +192,56 @@ def _drawn(system: ViewSystem, name: str) -> np.ndarray:
 
     # Seconds when the machine is idle; the bound is for software WebGL on a loaded machine.
     return wait_for(ready, 60.0, f"the hand and the ball drawn ({name}.png)", poll_s=0.5)[0]
+
+
+PAGE_TEXT = "document.body.innerText"
+GOAL_BAR = """(() => {
+  const bars = [...document.querySelectorAll('[role=progressbar]')];
+  return bars.length ? Number(bars[0].getAttribute('aria-valuenow')) : null;
+})()"""
+
+
+def test_goal_folder_shows_the_plan_running_then_done(system: ViewSystem) -> None:
+    """A goal through the planner: the page names the running segment, then the goal done.
+
+    Runs first, on the ball where the grasp put it (the twist test after it pushes the ball
+    15 mm along Y, where fingers 1 and 2 may lose it).
+
+    +45° about Z (one VVV R_Z, about 1.6 s): while it runs the Goal folder shows it active on
+    segment 1 with the bar part way; at the end succeeded, the segment struck through (its
+    text still there) and the bar full.
+    """
+    _drawn(system, "goal_before")  # the page is up
+    feedback: Latest[GoalFeedback] = Latest(GoalFeedback)
+    sub = system.session.declare_subscriber(system.keys.state_goal, feedback)
+    try:
+        q = pin.Quaternion(pin.exp3(np.array([0.0, 0.0, math.radians(45.0)])))
+        goal = GoalCommand(id="view-goal", orientation=[q.x, q.y, q.z, q.w], frame="relative")
+        MessagePublisher(system.session, system.keys.cmd_goal).put(goal)
+
+        def running() -> bool:
+            text = system.browser.evaluate(PAGE_TEXT) or ""
+            return "view-goal active: segment 1" in text and "VVV RZ +45.0°" in text
+
+        wait_for(running, 20.0, "the running goal on the page", poll_s=0.1)
+        bar = system.browser.evaluate(GOAL_BAR)
+        system.browser.screenshot(system.tmp / "goal_active.png")
+        print(f"goal bar while running: {bar}%")
+        assert bar is not None and 0.0 <= bar < 100.0
+
+        def ended() -> bool:
+            text = system.browser.evaluate(PAGE_TEXT) or ""
+            return any(f"view-goal {state}," in text for state in ("succeeded", "aborted"))
+
+        wait_for(ended, 30.0, "the goal's end on the page", poll_s=0.2)
+        end = feedback.get()
+        assert end.state == "succeeded", end.reason
+        assert "view-goal succeeded, 1 run" in system.browser.evaluate(PAGE_TEXT)
+        assert "VVV RZ +45.0°" in system.browser.evaluate(PAGE_TEXT)
+        assert system.browser.evaluate(GOAL_BAR) == 100.0
+        system.browser.screenshot(system.tmp / "goal_done.png")
+    finally:
+        sub.undeclare()
 
 
 def test_page_draws_the_hand_and_the_ball_follows_a_twist(system: ViewSystem) -> None:
@@ -357,3 +410,30 @@ def test_a_failed_websocket_handshake_is_one_warning_line() -> None:
     assert logging.Formatter().format(record) == (
         "opening handshake failed: connection closed while reading HTTP request line"
     )
+
+
+def test_goal_progress_remembers_the_segments_run() -> None:
+    """The Goal folder's text from a sequence of state/goal: done struck, running bold."""
+    progress = view.GoalProgress()
+    assert progress.update(None)[0] == 0.0
+    plan = ["→ VVH", "VVH centre → (+0.0, +0.0, +90.0) mm", "VVH RX +20.0°", "→ VVV"]
+
+    def fb(done: int, state: str = "active", left_s: float = 4.0) -> GoalFeedback:
+        rest = plan[done:]
+        running = rest[0] if state == "active" else ""
+        return GoalFeedback(
+            id="g1", state=state, plan=rest, running=running, segments_done=done,
+            time_left_s=left_s,
+        )  # fmt: skip
+
+    fraction, text = progress.update(fb(0, left_s=8.0))
+    assert fraction == 0.0 and "segment 1" in text and "**→ VVH**" in text
+    fraction, text = progress.update(fb(2, left_s=2.0))  # one segment ended unseen
+    assert fraction == pytest.approx(0.75)
+    assert "~~→ VVH~~, ~~…~~, **VVH RX +20.0°**, → VVV" in text
+    fraction, _ = progress.update(fb(3, left_s=0.0))
+    assert fraction == 0.99  # running late: not full until it succeeded
+    fraction, text = progress.update(fb(4, "succeeded", 0.0))
+    assert fraction == 1.0 and "succeeded**, 4 run" in text and "~~→ VVV~~" in text
+    _, text = progress.update(GoalFeedback(id="g2", state="accepted"))
+    assert "g2" in text and "~~" not in text  # a new goal starts a new history

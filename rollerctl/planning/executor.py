@@ -12,10 +12,11 @@ along the configuration's pure translations until the estimate's centre is withi
 orientation the model gives for it from where it started: the rotation rate is the planned
 one far from the end and proportional to what is left near it (never past it); it ends
 when the rest about its axis is below ``stop_rad``. After every segment the rest of the goal
-is re-planned from the estimate; the goal succeeds when the plan is empty (within its
-tolerance, in its final configuration). It aborts, with the reason, on a controller fault,
-a configuration not in force, a segment past its time, no progress, no plan, or too many
-segments: never a silent stop.
+is re-planned from the estimate, each transition predicted by its latest run in this goal
+as the pose saw it (:attr:`GoalExecutor.observed`) once it has run; the goal succeeds when
+the plan is empty (within its tolerance, in its final configuration). It aborts, with the
+reason, on a controller fault, a configuration not in force, a segment past its time, no
+progress, no plan, or too many segments: never a silent stop.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import pinocchio as pin
 from rollerctl.control.centre_hold import held_axes
 from rollerctl.exceptions import PlanningError, UnsupportedGoal
 from rollerctl.planning.decomposition import rotation_about
-from rollerctl.planning.effects import CENTRE_STOP_M, centre_twist
+from rollerctl.planning.effects import CENTRE_STOP_M, SegmentEffect, centre_twist
 from rollerctl.planning.goals import (
     Goal,
     OrientationGoal,
@@ -142,6 +143,9 @@ class GoalExecutor:
         self.plan: Plan | None = None
         #: The segments run so far, in order, each with the estimate's pose at its end.
         self.done: list[tuple[Segment, pin.SE3]] = []
+        #: (source, goal) → the latest run of that transition as the pose saw it: every
+        #: re-plan predicts the pair by it instead of the model (:meth:`Planner.plan`).
+        self.observed: dict[tuple[str, str], SegmentEffect] = {}
         self._mode: str | None = None
         self._segment_start_s = 0.0
         self._segment_start_G = pin.SE3.Identity()
@@ -237,6 +241,13 @@ class GoalExecutor:
 
     def _segment_done(self, obs: Observation, segment: Segment) -> ExecutorOutput:
         self.done.append((segment, pin.SE3(obs.object_pose_G)))
+        if isinstance(segment, Transition) and self.plan is not None:
+            start = self._segment_start_G
+            self.observed[(self.plan.start_configuration, segment.to)] = SegmentEffect(
+                obs.object_pose_G.rotation @ start.rotation.T,
+                obs.object_pose_G.translation - start.translation,
+                obs.time_s - self._segment_start_s,
+            )
         out = self._replan(obs, self.plan.segments[1:] if self.plan else None)
         if out.state is ExecutionState.ACTIVE and len(self.done) >= self.settings.max_segments:
             reason = f"not reached after {len(self.done)} segments"
@@ -250,7 +261,7 @@ class GoalExecutor:
         """
         try:
             self.plan = self.planner.plan(
-                obs.object_pose_G, obs.active, self._absolute_goal(), route
+                obs.object_pose_G, obs.active, self._absolute_goal(), route, self.observed
             )
         except UnsupportedGoal as exc:
             return self._end(obs, ExecutionState.ABORTED, f"bad goal: {exc}", bad_goal=True)
