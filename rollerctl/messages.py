@@ -137,6 +137,7 @@ CHECK_REASONS: tuple[str, ...] = (
     "incomplete",
     "foreign",
     "anonymous",
+    "departed",  # the last samples of an owner whose token went (rollerctl.transport.owner)
     "check_error",
 )
 

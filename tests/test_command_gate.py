@@ -115,3 +115,20 @@ def test_the_state_owner_is_one_hardware_session_until_its_token_goes(caplog):
     assert len(changes) == 3 and "(its sim token went)" in changes[1].getMessage()
     # the first owner is a normal start (INFO); the release and the next owner are warnings
     assert [r.levelno for r in changes] == [logging.INFO, logging.WARNING, logging.WARNING]
+
+
+def test_the_last_samples_of_a_released_owner_do_not_make_it_the_owner_again():
+    """A sim stopped: its last states arrive after its token's DELETE; the next sim's are followed.
+
+    (The controller took the stopped sim back on such a straggler and refused the new sim.)
+    """
+    owner = SessionOwner("state/joints", ("sim", "bridge"), TIMEOUT_S, "test")
+    owner.token_changed("sim", True)
+    assert owner.check(None, "sim-1", 0.0) is None
+    owner.token_changed("sim", False)
+    assert owner.check(None, "sim-1", 0.007)[0] == "departed"  # in flight when it stopped
+    assert owner.owner == ""
+    owner.token_changed("sim", True)  # the new sim's token
+    assert owner.check(None, "sim-2", 2.0) is None
+    assert owner.owner == "sim-2" and owner.owner_changes == 2
+    assert owner.check(None, "sim-1", 2.1)[0] == "foreign"

@@ -12,7 +12,10 @@ Two keys have an owner (``docs/protocol.md``): ``cmd/joints`` at the sim and the
 - any other sender is ``foreign`` while an owner token is up, or, with none up, while the
   owner has been heard within ``timeout_s``;
 - when an owner token goes (a liveliness DELETE), the owner is released (logged) and the
-  next sender becomes the owner.
+  next sender becomes the owner — not the released session itself: its last samples may
+  still be on the way after its token's DELETE (a replaced sim's did, and the controller
+  took it back and refused the new sim for good), so they are ``departed`` until a token
+  comes up again.
 
 The verdicts are ``(reason, detail)`` pairs for a :class:`rollerctl.messages.RejectCounter`
 (counted and logged at its limited rate by :class:`rollerctl.transport.Latest`). Source
@@ -58,6 +61,7 @@ class SessionOwner:
         self.owner = ""
         self.owner_changes = 0
         self._tokens_up: set[str] = set()
+        self._departed = ""  # the owner released by its token's going, until a token comes up
         self._last_admitted_s = -math.inf
         self._lock = threading.Lock()
 
@@ -66,11 +70,13 @@ class SessionOwner:
 
         Returns:
             None if it comes from the owner (or makes its sender the owner), else
-            ``(reason, detail)``: ``anonymous`` or ``foreign``.
+            ``(reason, detail)``: ``anonymous``, ``foreign`` or ``departed``.
         """
         if not sender:
             return "anonymous", "no source id on the sample"
         with self._lock:
+            if sender == self._departed:
+                return "departed", f"from {sender[:8]}…, whose token went"
             if sender != self.owner:
                 silent = now_s - self._last_admitted_s > self.timeout_s
                 if self.owner and (self._tokens_up or not silent):
@@ -92,9 +98,11 @@ class SessionOwner:
         with self._lock:
             if up:
                 self._tokens_up.add(component)
+                self._departed = ""
                 return
             self._tokens_up.discard(component)
             if self.owner:
+                self._departed = self.owner
                 self._change_owner("", f"its {component} token went")
 
     def _change_owner(self, sender: str, why: str) -> None:
