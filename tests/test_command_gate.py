@@ -132,3 +132,8 @@ def test_the_last_samples_of_a_released_owner_do_not_make_it_the_owner_again():
     assert owner.check(None, "sim-2", 2.0) is None
     assert owner.owner == "sim-2" and owner.owner_changes == 2
     assert owner.check(None, "sim-1", 2.1)[0] == "foreign"
+    # A session that goes on sending after its token went claims again once it has been
+    # heard for longer than a straggler would be (the timeout), as before.
+    owner.token_changed("sim", False)
+    assert owner.check(None, "sim-2", 2.0 + 0.5 * TIMEOUT_S)[0] == "departed"
+    assert owner.check(None, "sim-2", 2.0 + 1.5 * TIMEOUT_S) is None

@@ -12,10 +12,10 @@ Two keys have an owner (``docs/protocol.md``): ``cmd/joints`` at the sim and the
 - any other sender is ``foreign`` while an owner token is up, or, with none up, while the
   owner has been heard within ``timeout_s``;
 - when an owner token goes (a liveliness DELETE), the owner is released (logged) and the
-  next sender becomes the owner — not the released session itself: its last samples may
-  still be on the way after its token's DELETE (a replaced sim's did, and the controller
-  took it back and refused the new sim for good), so they are ``departed`` until a token
-  comes up again.
+  next sender becomes the owner — not the released session itself on its last samples,
+  still on the way after its token's DELETE (a replaced sim's did, and the controller took
+  it back and refused the new sim for good): within ``timeout_s`` of its last admitted
+  sample, or until a token comes up again, they are ``departed``.
 
 The verdicts are ``(reason, detail)`` pairs for a :class:`rollerctl.messages.RejectCounter`
 (counted and logged at its limited rate by :class:`rollerctl.transport.Latest`). Source
@@ -61,7 +61,7 @@ class SessionOwner:
         self.owner = ""
         self.owner_changes = 0
         self._tokens_up: set[str] = set()
-        self._departed = ""  # the owner released by its token's going, until a token comes up
+        self._departed = ""  # the owner its token's going released (see admit)
         self._last_admitted_s = -math.inf
         self._lock = threading.Lock()
 
@@ -76,7 +76,9 @@ class SessionOwner:
             return "anonymous", "no source id on the sample"
         with self._lock:
             if sender == self._departed:
-                return "departed", f"from {sender[:8]}…, whose token went"
+                if now_s - self._last_admitted_s <= self.timeout_s:  # still on the way
+                    return "departed", f"from {sender[:8]}…, whose token went"
+                self._departed = ""
             if sender != self.owner:
                 silent = now_s - self._last_admitted_s > self.timeout_s
                 if self.owner and (self._tokens_up or not silent):
