@@ -219,7 +219,8 @@ class ControlLoop:
         )
         self.stats.lifecycle = self.lifecycle.state
         self.shaper = TwistShaper(self._speed_bound, controller.settings)
-        self.shaper.prepare(self.goal)
+        for name in MODES:  # 3–9 ms each: here, not on the first tick of a new goal
+            self.shaper.prepare(name)
 
     def _speed_bound(self, name: str) -> np.ndarray:
         """Configuration ``name``'s speed bound for the controller's object (inf: no grasp)."""
