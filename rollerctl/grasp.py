@@ -138,7 +138,7 @@ def build_grasp(
         c = contacts[finger]
         h = selection(kind, contact_frame(c.normal_G))
         blocks_j.append(h @ roller_point_jacobian(model, finger, c.point_G))
-        blocks_g.append(h @ object_point_map(c.point_G, centre_G))
+        blocks_g.append(h @ object_point_map(c.object_point_G, centre_G))
         rows[finger] = slice(start, start + kind.rows)
         start += kind.rows
     if not blocks_j:

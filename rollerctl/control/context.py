@@ -1,11 +1,16 @@
 """What one tick knows, computed once and shared by every term, constraint and limit.
 
 The decision vector is x = (θ̇ ∈ R⁹, ν ∈ R⁶): joint rates and the object twist of its centre
-in G (:data:`N_Q`, :data:`N_NU`, :data:`N_X`). Per contact k (point p_k, normal n_k from the
-roller into the object, roller centre C_k, object centre o), the rows over x are
+in G (:data:`N_Q`, :data:`N_NU`, :data:`N_X`). Per contact k (point p_k on the roller's
+surface, point s_k on the object's, normal n_k from the roller into the object, roller centre
+C_k, object centre o), the rows over x are
 
-- ``linear`` (3 × 15): the relative velocity of the contact points in G,
-  ``J_full,k θ̇ − G_full,kᵀ ν`` (linear parts; :mod:`rollerctl.grasp`);
+- ``linear`` (3 × 15): the relative velocity of the contact's two material points in G,
+  ``J_full,k(p_k) θ̇ − G_full,kᵀ(s_k) ν`` (linear parts; :mod:`rollerctl.grasp`). Each body
+  moves at its own surface: a squeezed contact is compressed (p_k lies inside the object by
+  the compression), and the roller's surface point rolls on the object's, so the object's
+  lever arm is its radius, not the radius less the compression (at 20 mm and 0.3 mm
+  compression, taking p_k for both read VVV's R_Z 1.5 % high);
 - ``spin`` (15): the relative spin about the normal, ``n_kᵀ(ω_roller − ω)``;
 - ``normal`` (15): the normal component of ``linear`` (positive: the roller moves into the
   object).
@@ -83,7 +88,7 @@ class ContactRows:
     ) -> ContactRows:
         """The rows of ``contacts`` on ``rollers`` (same rows) about the object centre."""
         j_full = roller_point_jacobians(rollers.jacobians, rollers.centres_G, contacts.point_G)
-        g_full = object_point_maps(contacts.point_G, centre_G)
+        g_full = object_point_maps(contacts.object_point_G, centre_G)
         n = contacts.normal_G[:, None, :]
         block = np.empty((len(n), ROWS_PER_CONTACT, N_X))
         block[:, :3, :N_Q] = j_full[:, :3]
