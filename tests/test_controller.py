@@ -314,6 +314,41 @@ def test_the_finger_the_object_moves_toward_yields(model, grasps):
         assert press[pusher] == pytest.approx(ctl.settings.preload_rad, abs=PRESS_TOL_RAD)
 
 
+def test_the_finger_a_motion_makes_squeeze_presses_from_where_it_is(model, grasps):
+    """HHx: finger 1 held the ball on its target at rest; T_X + makes it the squeezer.
+
+    Its reference lags its measured angle by the preload (it reached its target while the
+    other finger squeezed the ball against it). Pushing from that reference, it would have
+    no press at all and be found on its target, lost, when the motion ends; the squeezer's
+    reference is brought up to its measured angle, so its preload is real.
+    """
+    g = grasps["HHx"]
+    ctl = Controller(model, "HHx")
+    preload = ctl.settings.preload_rad
+    ctl.step(JointState(g.q, np.zeros(N_Q)), Target(np.zeros(6), "HHx"), DT, DT)
+    closing = ctl.last_problem.proximal_closing
+    on_target = g.q.copy()
+    on_target[0] += closing[0] * preload  # finger 1 went onto its target
+    state = JointState(on_target, np.zeros(N_Q))
+    cmd, _ = ctl.step(state, Target(np.zeros(6), "HHx"), DT, DT)
+    press, _ = _press_and_effort(ctl, cmd, on_target)
+    assert abs(press[0]) < PRESS_TOL_RAD  # at rest: on its target, as it was
+    cmd, _ = ctl.step(state, Target(np.array([0.01, 0, 0, 0, 0, 0]), "HHx"), DT, DT)
+    press, _ = _press_and_effort(ctl, cmd, on_target)
+    assert ctl.yielding.squeezing.tolist() == [True, False, False]
+    assert press[0] == pytest.approx(preload, abs=PRESS_TOL_RAD)
+    assert abs(press[1]) < PRESS_TOL_RAD  # finger 2 yields
+    # A squeezer held back behind its reference (blocked by the object) keeps its lead:
+    # its reference stays at the angle of the last tick, 2 preloads ahead of it.
+    blocked = on_target.copy()
+    blocked[0] -= closing[0] * 2.0 * preload
+    cmd, _ = ctl.step(
+        JointState(blocked, np.zeros(N_Q)), Target(np.array([0.01, 0, 0, 0, 0, 0]), "HHx"), DT, DT
+    )
+    press, _ = _press_and_effort(ctl, cmd, blocked)
+    assert press[0] == pytest.approx(3.0 * preload, abs=2 * PRESS_TOL_RAD)
+
+
 def test_fingers_that_are_not_opposite_do_not_yield(model, grasps):
     """VVV T_Y toward finger 3: its neighbours are at right angles, every finger presses."""
     g = grasps["VVV"]

@@ -41,6 +41,25 @@ class JointReference:
         )
         return self.value_rad
 
+    def lead(
+        self,
+        fingers: np.ndarray,
+        theta_rad: np.ndarray,
+        closing: np.ndarray,
+        rate_rad_s: np.ndarray,
+        elapsed_s: float,
+    ) -> None:
+        """Bring the proximal references of ``fingers`` (3, bool) up to their measurement.
+
+        A reference behind the measured angle (plus this tick's motion) toward the object
+        (``closing``, +1 / −1 per finger) is moved onto it; one ahead (a finger blocked by
+        the object, pressing) stays. The preload then lies past the angle the finger is at.
+        """
+        j = PROXIMAL_IDX
+        here = theta_rad[j] + rate_rad_s[j] * elapsed_s
+        behind = fingers & (closing * (self.value_rad[j] - here) < 0.0)
+        self.value_rad[j] = np.where(behind, here, self.value_rad[j])
+
     def reanchor(
         self,
         fraction: np.ndarray,

@@ -471,6 +471,9 @@ class Controller:
             problem.context.contacts, pressing, nu, self.odometry.pose_G.translation
         )
         self.reference.reanchor(np.maximum(after - before, 0.0), theta, q_dot, elapsed_s)
+        self.reference.lead(
+            self.yielding.squeezing, theta, problem.proximal_closing, q_dot, elapsed_s
+        )
         preload = np.zeros(3)
         preload[[i - 1 for i in pressing]] = s.preload_rad
         effort = self.effort_limits

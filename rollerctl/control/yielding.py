@@ -8,6 +8,12 @@ commanded twist) while the object moves away from an opposite finger (normals' c
 and its effort limit rises, so that it tracks its retreating target while the opposite
 finger's saturated effort squeezes. Where no motion decides it (at rest, R_Y, T_Z between
 the fingers) the last choice stands, so the object stays where the yielding finger holds it.
+
+The opposite finger of a yielding one is this tick's squeezer (:attr:`Yielding.squeezing`):
+its press must be real, so its reference is brought up to its measured angle if it lags it
+(:meth:`rollerctl.control.command.JointReference.lead`). A finger that held the object on its
+target at rest (the last choice made it the holder) would otherwise push it along with no
+press at all, and be found on its target, lost, when the motion ends.
 """
 
 from __future__ import annotations
@@ -64,11 +70,15 @@ class Yielding:
         self.fraction = np.zeros(len(FINGERS))
         #: (3, 3) which fingers' contacts oppose each other, at the last update.
         self.opposed = np.zeros((len(FINGERS), len(FINGERS)), dtype=bool)
+        #: (3) the fingers a motion made squeeze at the last update: pressing, opposite a
+        #: finger that yields.
+        self.squeezing = np.zeros(len(FINGERS), dtype=bool)
 
     def reset(self) -> None:
         """Every finger presses."""
         self.fraction = np.zeros(len(FINGERS))
         self.opposed[:] = False
+        self.squeezing[:] = False
 
     def update(
         self,
@@ -84,6 +94,7 @@ class Yielding:
         out = np.zeros(len(FINGERS))
         out[idx] = self.fraction[idx]  # a finger that does not press does not yield
         self.opposed = opposed_fingers(contacts, s.opposed_cos)
+        self.squeezing = np.zeros(len(FINGERS), dtype=bool)
         if rows:
             speeds = approach_speeds_m_s(contacts, twist_G, centre_G)[rows]
             opposed = self.opposed[idx[:, None], idx]  # the diagonal is never opposed
@@ -95,5 +106,7 @@ class Yielding:
                 target = clamp(best / s.yield_speed_m_s, 0.0, 1.0)
                 blend = min(1.0, decisive / s.yield_speed_m_s)
                 out[idx] += blend * (target - out[idx])
+                yields = best > 0.0
+                self.squeezing[idx] = ~yields & (opposed & yields[None, :]).any(axis=1)
         self.fraction = out
         return out
