@@ -138,6 +138,14 @@ def grip_by_qp(
 ) -> GripForce:
     """Contact forces in friction pyramids resisting ``margin``·weight (model updated at θ).
 
+    Every used finger's effort is floored at :data:`IDLE_PROXIMAL_EFFORT`; a finger raised
+    to that floor pushes harder than the distribution asked, a load the other contacts'
+    friction must hold. When they can (with the floored normal forces, some tangential
+    forces in the pyramids balance the load), the distribution stands. When they cannot
+    (VVV at μ 0.5: finger 3's floor pushes the ball along −Y between fingers 1 and 2, whose
+    floors' friction does not hold it: it slid out at rest), the QP is solved again with each
+    contact's floor normal force as its minimum, so that the others press enough to hold it.
+
     When no distribution keeps ``min_normal_N`` on every contact (HHH: finger 3's push
     can only be balanced by friction moments the others cannot cancel), the QP is solved
     again with a zero minimum: that contact then carries no load.
@@ -145,14 +153,30 @@ def grip_by_qp(
     Raises:
         SolverError: no force distribution exists (e.g. one contact cannot hold it).
     """
+    args = (model, cs, centre_G, mass_kg, friction, margin, gravity_G, facets)
     try:
-        return _grip_qp(
-            model, cs, centre_G, mass_kg, friction, margin, gravity_G, facets, min_normal_N
-        )
+        grip = _grip_qp(*args, min_normal_N)
     except SolverError:
         if min_normal_N <= 0.0:
             raise
-    return _grip_qp(model, cs, centre_G, mass_kg, friction, margin, gravity_G, facets, 0.0)
+        grip = _grip_qp(*args, 0.0)
+    floor = _floor_normals_N(model, cs)
+    floored = np.maximum([grip.normal_N[i] for i in cs], floor)
+    try:
+        _grip_qp(*args, floored, max_normal_N=floored)  # the floors held as they are
+    except SolverError:
+        try:
+            return _grip_qp(*args, np.maximum(floor, min_normal_N))
+        except SolverError:  # no distribution carries every floor: the floors as they are
+            pass
+    return grip
+
+
+def _floor_normals_N(model: HandModel, cs: dict[int, Contact]) -> np.ndarray:
+    """Per contact: the normal force [N] its proximal pushes with at the idle effort."""
+    jac = _point_jacobians(model, cs)
+    lever = [abs(float(c.normal_G @ jac[i][:, PROXIMAL_IDX[i - 1]])) for i, c in cs.items()]
+    return IDLE_PROXIMAL_EFFORT / np.maximum(lever, 1e-9)
 
 
 def _grip_qp(
@@ -164,10 +188,12 @@ def _grip_qp(
     margin: float,
     gravity_G: np.ndarray,
     facets: int,
-    min_normal_N: float,
+    min_normal_N: float | np.ndarray,
+    max_normal_N: np.ndarray | None = None,
 ) -> GripForce:
     import qpsolvers
 
+    min_normal = np.broadcast_to(np.asarray(min_normal_N, dtype=float), (len(cs),))
     fingers = tuple(cs)
     k = len(fingers)
     n = 3 * k
@@ -188,7 +214,7 @@ def _grip_qp(
     if np.linalg.norm(b - u[:, :rank] @ (u[:, :rank].T @ b)) > 1e-9 * max(1.0, np.linalg.norm(b)):
         raise SolverError("grip force QP: the contacts cannot balance the load")
     a, b = vt[:rank], (u[:, :rank].T @ b) / sv[:rank]
-    # Friction pyramid (inscribed): t_jᵀ f ≤ μ cos(π/F) nᵀ f, and nᵀ f ≥ f_min.
+    # Friction pyramid (inscribed): t_jᵀ f ≤ μ cos(π/F) nᵀ f, f_min ≤ nᵀ f (≤ f_max).
     mu = friction * math.cos(math.pi / facets)
     rows, h = [], []
     for s, i in enumerate(fingers):
@@ -203,7 +229,10 @@ def _grip_qp(
         row = np.zeros(n)
         row[3 * s : 3 * s + 3] = -nrm
         rows.append(row)
-        h.append(-min_normal_N)
+        h.append(-float(min_normal[s]))
+        if max_normal_N is not None:
+            rows.append(-row)
+            h.append(float(max_normal_N[s]) * (1.0 + 1e-9))
     f = qpsolvers.solve_qp(
         np.eye(n),
         np.zeros(n),

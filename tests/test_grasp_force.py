@@ -63,10 +63,23 @@ def test_vvv_needs_more_than_the_rule_on_fingers_1_and_2(model):
     rule = rule_normal_force(MASS, MU, 3)
     assert qp.normal_N[1] > 1.5 * rule and qp.normal_N[2] > 1.5 * rule
     # VVx: two opposed horizontal contacts; the pyramid is inscribed (μ cos(π/8)), so the
-    # QP asks the rule's force divided by cos(π/8).
-    vvx = nominal_grip("VVx", "qp", model)
-    expected = rule_normal_force(MASS, MU, 2) / math.cos(math.pi / 8)
+    # QP asks the rule's force divided by cos(π/8) (a 0.2 kg ball: above the idle floor).
+    vvx = nominal_grip("VVx", "qp", model, mass_kg=0.2)
+    expected = rule_normal_force(0.2, MU, 2) / math.cos(math.pi / 8)
     assert vvx.normal_N[1] == pytest.approx(expected, rel=1e-4)
+
+
+def test_every_finger_pushes_at_least_its_idle_effort_and_the_others_hold_it(model):
+    """VVV at μ 0.5: fingers 1 and 2 press harder than the idle effort, to hold finger 3's push.
+
+    Finger 3 pushes the ball along −Y with its idle effort's force; with the idle effort on
+    1 and 2 as well, their friction could not hold it and the ball slid out at rest.
+    """
+    gf = nominal_grip("VVV", "qp", model, friction=0.5)
+    assert gf.proximal_effort[3] == pytest.approx(IDLE_PROXIMAL_EFFORT, rel=1e-6)
+    held = 2 * 0.5 * math.cos(math.pi / 8) * min(gf.normal_N[1], gf.normal_N[2])
+    assert held >= gf.normal_N[3] - 1e-6  # the pyramids of 1 and 2 carry finger 3's push
+    assert gf.proximal_effort[1] > 1.2 * IDLE_PROXIMAL_EFFORT
 
 
 def test_efforts_are_clamped_to_the_xm430_limit(model):
