@@ -7,6 +7,7 @@ truth measures. These are the physics counterparts of the kinematic closed-loop 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from rollerctl.sim.lockstep import Lockstep
 
@@ -92,3 +93,20 @@ def test_transition_vvv_to_hhx_keeps_the_ball():
     assert np.linalg.norm(trace.position_G[-1] - start) < 1e-3
     after = loop.run(_unit("TZ", V), 0.5)
     assert after.average_twist()[2] == pytest.approx(V, rel=0.05)
+
+
+@pytest.mark.parametrize(("radius_m", "mass_kg"), [(0.02, 0.2), (0.045, 0.05)])
+def test_the_estimate_reads_vvv_r_z_at_the_object_s_own_radius(radius_m, mass_kg):
+    """A squeezed ball rolls on its own radius: the odometry reads R_Z within 0.5 %.
+
+    A 0.2 kg ball at 20 mm is compressed ~0.3 mm at fingers 1 and 2; taking the roller's
+    surface point for the object's velocity as well made its lever arm the radius less
+    that, and the estimate read the turn 1.5 % high (3° over a 180° plan).
+    """
+    loop = Lockstep("VVV", radius_m=radius_m, mass_kg=mass_kg)
+    loop.run(np.zeros(6), 0.2)
+    trace = loop.run(_unit("RZ", W), 2.0)
+    true = pin.log3(trace.rotation_G[-1] @ trace.rotation_G[0].T)[2]
+    read = pin.log3(trace.estimate_rotation_G[-1] @ trace.estimate_rotation_G[0].T)[2]
+    assert true > 0.9  # [rad] the ball turned
+    assert read / true == pytest.approx(1.0, abs=0.005)
