@@ -26,12 +26,12 @@ class PivotSync(Constraint):
 
     def __init__(self, fingers: tuple[int, ...]) -> None:
         ref, others = fingers[0], fingers[1:]
-        self.A = np.zeros((len(others), N_X))
+        a = np.zeros((len(others), N_X))
         for row, i in enumerate(others):
-            self.A[row, PIVOT_IDX[ref - 1]] = math.copysign(1.0, H_PIVOT_RAD[ref])
-            self.A[row, PIVOT_IDX[i - 1]] = -math.copysign(1.0, H_PIVOT_RAD[i])
-        self.labels = ("sync/pivots",) * len(others)
+            a[row, PIVOT_IDX[ref - 1]] = math.copysign(1.0, H_PIVOT_RAD[ref])
+            a[row, PIVOT_IDX[i - 1]] = -math.copysign(1.0, H_PIVOT_RAD[i])
+        self._rows = Equality(a, np.zeros(len(others)), ("sync/pivots",) * len(others))
 
     def equality(self, ctx: TickContext, box: Box) -> Equality:
         """The constant sync rows."""
-        return Equality(self.A, np.zeros(len(self.labels)), self.labels)
+        return self._rows

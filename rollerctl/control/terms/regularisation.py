@@ -18,9 +18,8 @@ class Regularisation(Term):
     name = "regularisation"
 
     def __init__(self, epsilon: float) -> None:
-        self.rows = unit_rows(np.arange(N_Q))
-        self.weight = np.full(N_Q, epsilon)
+        self._residual = Residual(unit_rows(np.arange(N_Q)), np.zeros(N_Q), np.full(N_Q, epsilon))
 
     def residual(self, ctx: TickContext, target: Target, box: Box) -> Residual:
         """θ̇ − 0."""
-        return Residual(self.rows, np.zeros(N_Q), self.weight)
+        return self._residual  # the same every tick

@@ -22,9 +22,9 @@ class StillJoints(Term):
     name = "still_joints"
 
     def __init__(self, joints: tuple[int, ...], weight: float) -> None:
-        self.rows = unit_rows(np.array(joints, dtype=int))
-        self.weight = np.full(len(joints), weight)
+        rows = unit_rows(np.array(joints, dtype=int))
+        self._residual = Residual(rows, np.zeros(len(joints)), np.full(len(joints), weight))
 
     def residual(self, ctx: TickContext, target: Target, box: Box) -> Residual:
         """θ̇_j − 0."""
-        return Residual(self.rows, np.zeros(len(self.weight)), self.weight)
+        return self._residual  # the same every tick
