@@ -1,15 +1,17 @@
-"""PROTOTYPE (not used by the controller): the sphere contacts and their rows as compiled kernels.
+"""PROTOTYPE (not used by the controller): per-tick computations as compiled kernels.
 
-This module measures what compiling the per-tick contact math would gain (issue 8, "Speed").
-It holds the same two computations as the NumPy path, in loops over the K contacts compiled
-by numba (an optional dependency: ``pip install numba``):
+This module measures what compiling the per-tick math would gain (issue 8, "Speed"). It
+holds the same computations as the NumPy path, compiled by numba (an optional dependency:
+``pip install numba``):
 
 - :func:`sphere_contacts`: :meth:`rollerctl.contact.Sphere.contacts_with_rollers`, the exact
   contact of a sphere with K finite roller cylinders (side, rim or end cap);
 - :func:`contact_rows`: :meth:`rollerctl.control.context.ContactRows.of`, the (K, 5, 15)
-  velocity rows of the contacts over x = (θ̇, ν).
+  velocity rows of the contacts over x = (θ̇, ν);
+- :func:`twist_from_joint_rates`: :func:`rollerctl.odometry.twist_from_joint_rates`, the
+  estimate's tiered least squares.
 
-``tests/test_contact_kernel.py`` checks both against the NumPy path on the controller's
+``tests/test_kernels.py`` checks both against the NumPy path on the controller's
 inputs, and ``rollerctl bench``'s figures for them come from ``.speed/kernel_bench.py`` on
 the ``speed`` branch. Were it made the one implementation, the NumPy formulas would stay
 only as the test reference (docs/controller.md, "Performance").
@@ -18,6 +20,7 @@ only as the test reference (docs/controller.md, "Performance").
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
@@ -26,7 +29,7 @@ from rollerctl.contact import RollerContacts
 from rollerctl.control.context import N_Q, N_X, NORMAL, ROWS_PER_CONTACT, SPIN, ContactRows
 from rollerctl.exceptions import ContactError
 
-__all__ = ["contact_rows", "sphere_contacts"]
+__all__ = ["contact_rows", "sphere_contacts", "twist_from_joint_rates"]
 
 
 @njit(cache=True)
@@ -139,4 +142,48 @@ def contact_rows(
             roller_jacobians,
             np.ascontiguousarray(centre_G),
         )
+    )
+
+
+@njit(cache=True)
+def _twist_from_tiers(j_rows, g_rows, bounds, theta_dot, rank_tol):
+    nu = np.zeros(6)
+    null = np.eye(6)  # basis of the directions not yet observed
+    for t in range(len(bounds) - 1):
+        lo, hi = bounds[t], bounds[t + 1]
+        if hi == lo:
+            continue
+        g_t = g_rows[lo:hi]
+        a = g_t @ null
+        gram = a.T @ a
+        rhs = a.T @ (j_rows[lo:hi] @ theta_dot - g_t @ nu)
+        if null.shape[1] == 6:  # the common, full-rank case: Cholesky, if it passes the test
+            full = True
+            try:
+                chol = np.linalg.cholesky(gram)
+            except Exception:
+                full = False
+            if full and np.diag(chol).min() ** 2 > rank_tol * np.trace(gram):
+                return np.linalg.solve(chol.T, np.linalg.solve(chol, rhs))
+        eigval, eigvec = np.linalg.eigh(gram)
+        keep = eigval > rank_tol * max(eigval[-1], 1e-300)
+        seen = eigvec[:, keep]
+        nu = nu + null @ (seen @ ((seen.T @ rhs) / eigval[keep]))
+        null = null @ np.ascontiguousarray(eigvec[:, ~keep])
+        if null.shape[1] == 0:
+            break
+    return nu
+
+
+def twist_from_joint_rates(
+    tiers: Sequence[tuple[np.ndarray, np.ndarray]], theta_dot: np.ndarray, rank_tol: float = 1e-9
+) -> np.ndarray:
+    """:func:`rollerctl.odometry.twist_from_joint_rates`, compiled (tiers stacked for the call)."""
+    bounds = np.cumsum([0] + [len(j) for j, _ in tiers])
+    return _twist_from_tiers(
+        np.concatenate([j for j, _ in tiers]),
+        np.concatenate([g for _, g in tiers]),
+        bounds,
+        np.ascontiguousarray(theta_dot, dtype=float),
+        rank_tol,
     )
