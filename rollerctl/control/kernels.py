@@ -11,10 +11,11 @@ holds the same computations as the NumPy path, compiled by numba (an optional de
 - :func:`twist_from_joint_rates`: :func:`rollerctl.odometry.twist_from_joint_rates`, the
   estimate's tiered least squares.
 
-``tests/test_kernels.py`` checks both against the NumPy path on the controller's
-inputs, and ``rollerctl bench``'s figures for them come from ``.speed/kernel_bench.py`` on
-the ``speed`` branch. Were it made the one implementation, the NumPy formulas would stay
-only as the test reference (docs/controller.md, "Performance").
+``tests/test_kernels.py`` checks each against the NumPy path on the controller's inputs;
+``tools/speed/kernel_swap.py`` puts them in the controller's path for the measurements
+(``tools/speed/run_callgrind.sh … --kernels``, ``tools/speed/kernel_ratio.py``). Were they
+made the one implementation, the NumPy formulas would stay only as the test reference
+(docs/controller.md, "Performance").
 """
 
 from __future__ import annotations
