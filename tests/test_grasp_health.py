@@ -116,3 +116,36 @@ def test_running_off_the_end_of_travel_is_reported_not_silent():
     loop = Lockstep("HHH")
     t, status = run_until_fault(loop, np.array([0, 0, 0.01, 0, 0, 0]), 1.5)
     assert t is not None and "finger 3" in status, status
+
+
+def test_the_centring_after_a_switch_is_not_judged_and_a_loss_is_found_after_it():
+    """PP× → VVH: the press is not judged while the switch centres the ball; a loss is, after.
+
+    After the pivots, the switch rolls the ball to VVH's centre, toward finger 3, which
+    retreats: over processes its press fell to 0.3° of 1° for 60 ms, a false loss. A ball
+    taken away then is found once the switch has ended.
+    """
+    loop = Lockstep("PPx")
+    loop.run(np.zeros(6), 0.2)
+    loop.mode = "VVH"
+    ctl = loop.controller
+    for _ in range(round(3.0 / TICK_S)):
+        loop.tick(np.zeros(6))
+        if not ctl.layout.in_transition:
+            break
+    assert not ctl.layout.in_transition and not ctl.settled  # the centring runs
+    scene = loop.scene
+    pybullet.resetBasePositionAndOrientation(
+        scene.object, [0.5, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=scene.client
+    )
+    settled_at = None
+    for k in range(round(4.0 / TICK_S)):
+        diag = loop.tick(np.zeros(6))
+        if settled_at is None and ctl.settled:
+            settled_at = k * TICK_S
+        if diag.status.startswith("fault"):
+            assert settled_at is not None, "judged while the switch was centring the ball"
+            assert k * TICK_S - settled_at < 0.2
+            assert "lost the object" in diag.status
+            return
+    pytest.fail(f"no fault in 4 s (settled at {settled_at})")

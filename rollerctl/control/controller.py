@@ -357,12 +357,15 @@ class Controller:
                 slip[i - 1] = speed[k]
         # While one finger of an opposed pair yields under a commanded motion, the other
         # pushes the object along and may run onto its own target without losing it; during
-        # a transition the pivots turn and the fingers' targets lead or lag them: the press
-        # says nothing then. At rest a yielding finger holds its position and expects no
-        # press, and the squeezing one is judged (an object thrown out by the motion is
-        # found lost as soon as the motion ends, whichever finger last yielded).
+        # a transition the pivots turn, and in its last stages the controller moves the
+        # object to the goal's centre, and the fingers' targets lead or lag them: the press
+        # says nothing then (PP× → VVH over processes: finger 3, which the centring rolls the
+        # ball toward, retreated with 0.3° of its 1° press for 60 ms). At rest a yielding
+        # finger holds its position and expects no press, and the squeezing one is judged
+        # (an object thrown out by the motion is found lost as soon as the motion ends,
+        # whichever finger last yielded).
         yielding = moving and self.yielding.fraction.max() >= 0.05
-        judged = not (yielding or self.layout.in_transition)
+        judged = not (yielding or self.layout.in_transition or not self.settled)
         expected = self._expected_press if judged else np.zeros(3)
         # The opposite pairs of last tick's contacts, as the yielding policy found them.
         opposed = self.yielding.opposed
