@@ -200,7 +200,7 @@ def _grip_qp(
     # Equilibrium: Σ f = −margin m g, Σ (p − o) × f = 0.
     a = np.zeros((6, n))
     for s, i in enumerate(fingers):
-        d = cs[i].point_G - centre_G
+        d = cs[i].object_point_G - centre_G  # the force acts on the object at its surface
         a[:3, 3 * s : 3 * s + 3] = np.eye(3)
         a[3:, 3 * s : 3 * s + 3] = np.array(
             [[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]]
