@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import socket
 from collections.abc import Iterator
 from dataclasses import replace
 
@@ -21,14 +20,12 @@ import zenoh
 
 from rollerctl.control import DEFAULT_SETTINGS, ControllerSettings
 from rollerctl.model import HandModel
-from rollerctl.transport import CONFIG_ENV, ENDPOINT_ENV, make_config
+from rollerctl.transport import CONFIG_ENV, ENDPOINT_ENV, free_loopback_port, make_config
 
 
 def find_free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free now (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
+    """A TCP port on 127.0.0.1 that is free now, below the ephemeral range."""
+    return free_loopback_port()
 
 
 def open_peer(*connect: str, listen: tuple[str, ...] = ()) -> zenoh.Session:

@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import textwrap
@@ -28,6 +29,7 @@ from rollerctl.transport import (
     add_zenoh_arguments,
     alive_components,
     config_from_args,
+    free_loopback_port,
     make_config,
     publish,
     subscribe_latest,
@@ -270,3 +272,23 @@ def test_twist_message_type_over_zenoh(zenoh_hub: ZenohHub) -> None:
         again = Twist(linear=[0.0, 0.0, 0.01], angular=[0.0, 0.0, 0.0])
         publish(peer, keys.cmd_twist, again)
         assert latest.wait(TIMEOUT_S, newer_than=1) == again
+
+
+def test_a_free_port_for_a_listener_lies_below_the_ephemeral_range():
+    """Outgoing connections take source ports from the ephemeral range; a listener's is not.
+
+    A client retrying a connection to a port in that range before its listener is up can
+    self-connect and hold it (CI: a sim's "address already in use").
+    """
+    from rollerctl.transport.config import EPHEMERAL_RANGE_FILE
+
+    try:
+        with open(EPHEMERAL_RANGE_FILE) as f:
+            low = int(f.read().split()[0])
+    except OSError:
+        low = 32768
+    ports = {free_loopback_port() for _ in range(20)}
+    assert all(1024 <= p < low for p in ports)
+    assert len(ports) > 1  # not one fixed port: parallel runs do not collide
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", ports.pop()))  # free, as promised

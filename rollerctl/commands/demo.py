@@ -21,7 +21,6 @@ import importlib.util
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -55,6 +54,7 @@ from rollerctl.transport import (
     subscribe_latest,
     wait_alive,
 )
+from rollerctl.transport import free_loopback_port as free_port  # for the tests, too
 
 __all__ = [
     "AXIS_NAMES",
@@ -154,13 +154,6 @@ class Result:
     mean_position_G: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: The worst controller status seen during the segment ("ok", or "fault: …").
     controller: str = "ok"
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def rotation_of(obj: ObjectState) -> np.ndarray:

@@ -80,6 +80,7 @@ from rollerctl.transport.config import (
     check_loopback,
     config_from_args,
     default_endpoint,
+    free_loopback_port,
     make_config,
     open_session,
 )
@@ -138,6 +139,7 @@ __all__ = [
     "check_loopback",
     "config_from_args",
     "default_endpoint",
+    "free_loopback_port",
     "make_config",
     "open_session",
     "publish",

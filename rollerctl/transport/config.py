@@ -17,6 +17,8 @@ import ipaddress
 import json
 import logging
 import os
+import random
+import socket
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -70,6 +72,40 @@ class ZenohConfigError(UsageError):
 
 class ConnectError(RollerctlError):
     """The session could not reach the endpoints it was told to connect to."""
+
+
+#: Where the kernel reads its range of ephemeral ports (the source ports of outgoing TCP).
+EPHEMERAL_RANGE_FILE = "/proc/sys/net/ipv4/ip_local_port_range"
+
+
+def free_loopback_port(span: int = 10000) -> int:
+    """A TCP port on 127.0.0.1, free now, below the kernel's ephemeral range.
+
+    For a process started to listen on it. A port the OS hands out for ``bind(0)`` lies in
+    the ephemeral range, the one outgoing connections take their source ports from: a client
+    that retries a connection to it before the listener is up can get that very port as
+    its own source port (a TCP self-connect) and hold it, and the listener then fails with
+    "address already in use" (seen in CI: a controller started beside its sim). Below the
+    range no outgoing connection takes it.
+
+    Raises:
+        OSError: no free port among 200 tries.
+    """
+    try:
+        with open(EPHEMERAL_RANGE_FILE) as f:
+            low = int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        low = 32768  # Linux's default
+    first = max(1024, low - span)
+    for _ in range(200):
+        port = random.randrange(first, low)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            try:
+                sock.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        return port
+    raise OSError(f"no free TCP port on 127.0.0.1 in {first}..{low - 1}")
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
