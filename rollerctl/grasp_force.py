@@ -161,7 +161,10 @@ def grip_by_qp(
             raise
         grip = _grip_qp(*args, 0.0)
     floor = _floor_normals_N(model, cs)
-    floored = np.maximum([grip.normal_N[i] for i in cs], floor)
+    asked = np.array([grip.normal_N[i] for i in cs])
+    if (floor <= asked).all():  # no finger raised: the distribution is its own proof
+        return grip
+    floored = np.maximum(asked, floor)
     try:
         _grip_qp(*args, floored, max_normal_N=floored)  # the floors held as they are
     except SolverError:

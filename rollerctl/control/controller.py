@@ -365,7 +365,7 @@ class Controller:
         # (an object thrown out by the motion is found lost as soon as the motion ends,
         # whichever finger last yielded).
         yielding = moving and self.yielding.fraction.max() >= 0.05
-        judged = not (yielding or self.layout.in_transition or not self.settled)
+        judged = not yielding and self.settled  # settled: no stage of a switch runs
         expected = self._expected_press if judged else np.zeros(3)
         # The opposite pairs of last tick's contacts, as the yielding policy found them.
         opposed = self.yielding.opposed
