@@ -116,6 +116,7 @@ def fit_centre_to_contacts(
     target_gap_m: float = 0.0,
     iterations: int = 2,
     clear_m: float = CLEAR_M,
+    update: bool = True,
 ) -> tuple[pin.SE3, np.ndarray]:
     """:func:`fit_centre` at joint angles ``theta``: the corrected pose and the starting gaps.
 
@@ -128,8 +129,10 @@ def fit_centre_to_contacts(
         target_gap_m: the gap the fit aims at (negative: the contacts' compression).
         iterations: Gauss-Newton iterations.
         clear_m: see :func:`fit_centre`.
+        update: update the model's kinematics at ``theta`` first (False: it already is).
     """
-    model.update(theta)
+    if update:
+        model.update(theta)
     p = model.params
     centre, gaps0 = fit_centre(
         shape,

@@ -51,7 +51,7 @@ from rollerctl.control.drawin import (
     upward_surface_rate,
 )
 from rollerctl.control.interface import Command
-from rollerctl.estimation import fit_centre, fit_centre_to_contacts
+from rollerctl.estimation import fit_centre_to_contacts
 from rollerctl.exceptions import ContactError
 from rollerctl.model import PIVOT_IDX, PROXIMAL_IDX, ROLLER_IDX, HandModel
 from rollerctl.params import FINGERS, NOMINAL_SPHERE
@@ -375,18 +375,16 @@ class GraspLifecycle:
             rise_m_s = rise_rate_m_s(up, rate[_DRAW_ROLLERS], model.params.roller_radius)
             rise = rise_m_s * elapsed_s
             predicted = pin.SE3(pose.rotation, pose.translation + np.array([0.0, 0.0, rise]))
-            p = model.params
-            centre, gaps = fit_centre(
+            pose, gaps = fit_centre_to_contacts(
+                model,
+                theta,
                 shape,
                 predicted,
-                model.roller_kinematics().rows(fingers),
                 fingers,
-                p.roller_radius,
-                p.roller_length,
                 iterations=2,
                 clear_m=math.inf,
+                update=False,
             )
-            pose = pin.SE3(predicted.rotation, centre)
             found = contacts(model, theta, shape, pose, fingers, update=False)
             if min(abs(found[i].normal_G[2]) for i in fingers) < d.fit_height_sin:
                 # near the rollers' line the contacts' compression, over a small vertical
