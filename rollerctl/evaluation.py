@@ -220,6 +220,7 @@ class CellResult:
     transition_s: float | None = None  # None: no transition, or not finished
     centre_move_mm: float | None = None  # during the switch, off its planned move
     planned_move_mm: float = 0.0  # the switch's centring stages (rollerctl.control.centring)
+    edge: list[str] = field(default_factory=list)  # axes stopped at the workspace edge
     statuses: list[str] = field(default_factory=list)  # controller statuses seen
     wall_s: float = 0.0
 
@@ -238,7 +239,8 @@ class CellResult:
         elif self.held is False:
             out.append(f"lost finger {','.join(map(str, self.lost_fingers))}")
         if self.achieved_pct is not None and abs(self.achieved_pct - 100.0) > bounds.achieved_pct:
-            out.append(f"achieved {self.achieved_pct:.0f} %")
+            at_edge = f" ({', '.join(self.edge)} at the workspace edge)" if self.edge else ""
+            out.append(f"achieved {self.achieved_pct:.0f} %{at_edge}")
         if self.position_error_mm is not None and self.position_error_mm > bounds.position_mm:
             out.append(f"estimate {self.position_error_mm:.1f} mm")
         if (
@@ -284,6 +286,7 @@ def _run_motion(loop, motion: Motion, result: CellResult) -> None:
     trace = loop.run(twist, MOTION_S, mode=motion.configuration)
     result.commanded = float(twist[k])
     result.achieved_pct = 100.0 * float(trace.average_twist()[k]) / float(twist[k])
+    result.edge = sorted({axis for axes in trace.edge for axis in axes})
     _checkpoint(loop, trace, motion.configuration, result)
     result.statuses = sorted({*result.statuses, *_statuses(trace)})
 

@@ -22,7 +22,7 @@ Efforts are clamped to the actuator limits (XM430: 4.1 N·m at 12 V).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,6 +40,7 @@ __all__ = [
     "grip_by_qp",
     "grip_by_rule",
     "grip_table",
+    "hold_grip",
     "nominal_grip",
     "rule_normal_force",
     "uniform_grip",
@@ -175,6 +176,54 @@ def grip_by_qp(
     return grip
 
 
+def hold_grip(
+    model: HandModel,
+    cs: dict[int, Contact],
+    centre_G: np.ndarray,
+    mass_kg: float,
+    friction: float,
+    torsion_m: float,
+    least_effort: np.ndarray,
+    most_effort: float,
+    margin: float = 2.0,
+    gravity_G: np.ndarray = GRAVITY_G,
+    facets: int = 8,
+) -> GripForce:
+    """The grip that holds the object at ``centre_G`` on soft-finger contacts (model at θ).
+
+    As :func:`grip_by_qp` (friction pyramids, ``margin`` × the weight), and
+
+    - each contact also carries a moment about its normal of at most ``torsion_m`` [m] times
+      its normal force (torsional friction). Off a configuration's nominal grasp that moment
+      is what holds the object (VV× moved along Y: the weight's line misses the line through
+      the two contacts). It loads the pivot, not the proximal: the efforts are the forces';
+    - each finger's proximal pushes, closing, with at least ``least_effort`` (per contact,
+      [N·m]; the grip table's) and at most ``most_effort``: a current-limited finger pushes
+      with its whole effort, and where the contacts' normals tilt past the friction cone
+      that squeeze pushes the object out (HH× moved up), which no distribution can hold;
+    - the grip must hold anything from the weight itself to ``margin`` times it: the margin
+      covers a heavier load (a shake, an acceleration), and the weight alone is what a
+      squeeze pops out (by convexity, the two ends hold every load between them). The
+      efforts are the larger of the two.
+
+    Raises:
+        SolverError: no force distribution holds the object there.
+    """
+    bounds = (np.asarray(least_effort, dtype=float), float(most_effort))
+    kwargs = {"torsion_m": torsion_m, "effort_bounds": bounds, "solver": "daqp"}
+    grips = []
+    for load in (margin, 1.0):
+        args = (model, cs, centre_G, mass_kg, friction, load, gravity_G, facets)
+        try:
+            grips.append(_grip_qp(*args, 0.1, **kwargs))
+        except SolverError:
+            grips.append(_grip_qp(*args, 0.0, **kwargs))
+    heavy, light = grips
+    if (light.effort > heavy.effort).any():
+        return replace(heavy, effort=np.maximum(heavy.effort, light.effort))
+    return heavy
+
+
 def _floor_normals_N(model: HandModel, cs: dict[int, Contact]) -> np.ndarray:
     """Per contact: the normal force [N] its proximal pushes with at the idle effort."""
     jac = _point_jacobians(model, cs)
@@ -193,14 +242,28 @@ def _grip_qp(
     facets: int,
     min_normal_N: float | np.ndarray,
     max_normal_N: np.ndarray | None = None,
+    torsion_m: float = 0.0,
+    effort_bounds: tuple[np.ndarray, float] | None = None,
+    solver: str = "proxqp",
 ) -> GripForce:
+    """The grip QP; ``torsion_m`` > 0 adds each contact's moment about its normal.
+
+    The moment ``t_k`` (a soft finger's torsional friction) is bounded by ``torsion_m`` times
+    the normal force and costs like a force of ``t_k / torsion_m``. ``effort_bounds``
+    (least per contact, most) [N·m] bound each finger's proximal torque, closing: a
+    current-limited finger pushes with its effort, however little the load asks.
+    ``solver``: "proxqp" (the grip table's) or "daqp" (the hold's, per tick: faster, and
+    ProxQP at 1e-8 with no relative tolerance called a feasible hold from measured angles
+    infeasible).
+    """
     import qpsolvers
 
     min_normal = np.broadcast_to(np.asarray(min_normal_N, dtype=float), (len(cs),))
     fingers = tuple(cs)
     k = len(fingers)
-    n = 3 * k
-    # Equilibrium: Σ f = −margin m g, Σ (p − o) × f = 0.
+    soft = torsion_m > 0.0
+    n = 3 * k + (k if soft else 0)
+    # Equilibrium: Σ f = −margin m g, Σ (p − o) × f + Σ t n = 0.
     a = np.zeros((6, n))
     for s, i in enumerate(fingers):
         d = cs[i].object_point_G - centre_G  # the force acts on the object at its surface
@@ -208,6 +271,8 @@ def _grip_qp(
         a[3:, 3 * s : 3 * s + 3] = np.array(
             [[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]]
         )
+        if soft:
+            a[3:, 3 * k + s] = cs[i].normal_G
     b = np.zeros(6)
     b[:3] = -margin * mass_kg * np.asarray(gravity_G, dtype=float)
     # Drop dependent rows (e.g. the moment about the line through two contacts): keep an
@@ -220,6 +285,7 @@ def _grip_qp(
     # Friction pyramid (inscribed): t_jᵀ f ≤ μ cos(π/F) nᵀ f, f_min ≤ nᵀ f (≤ f_max).
     mu = friction * math.cos(math.pi / facets)
     rows, h = [], []
+    jac = _point_jacobians(model, cs)
     for s, i in enumerate(fingers):
         frame = contact_frame(cs[i].normal_G)
         t1, t2, nrm = frame[:, 0], frame[:, 1], frame[:, 2]
@@ -233,24 +299,37 @@ def _grip_qp(
         row[3 * s : 3 * s + 3] = -nrm
         rows.append(row)
         h.append(-float(min_normal[s]))
+        if soft:  # |t| ≤ torsion_m · nᵀf
+            for sign in (1.0, -1.0):
+                twist_row = torsion_m * row
+                twist_row[3 * k + s] = sign
+                rows.append(twist_row)
+                h.append(0.0)
         if max_normal_N is not None:
             rows.append(-row)
             h.append(float(max_normal_N[s]) * (1.0 + 1e-9))
+        if effort_bounds is not None:  # least ≤ closing proximal torque ≤ most
+            lever = jac[i][:, PROXIMAL_IDX[i - 1]]
+            closing = math.copysign(1.0, float(cs[i].normal_G @ lever))
+            row = np.zeros(n)
+            row[3 * s : 3 * s + 3] = closing * lever
+            rows += [-row, row]
+            h += [-float(effort_bounds[0][s]), float(effort_bounds[1])]
+    cost = np.ones(n)
+    if soft:
+        cost[3 * k :] = 1.0 / torsion_m**2
     f = qpsolvers.solve_qp(
-        np.eye(n),
+        np.diag(cost),
         np.zeros(n),
         G=np.array(rows),
         h=np.array(h),
         A=a,
         b=b,
-        solver="proxqp",
-        eps_abs=1e-8,
-        eps_rel=0.0,
-        max_iter=10000,
+        solver=solver,
+        **({"eps_abs": 1e-8, "eps_rel": 0.0, "max_iter": 10000} if solver == "proxqp" else {}),
     )
     if f is None or not np.all(np.isfinite(f)):
         raise SolverError("grip force QP: no force distribution in the friction cones")
-    jac = _point_jacobians(model, cs)
     torque = np.zeros(model.model.nv)
     forces, normals = {}, {}
     for s, i in enumerate(fingers):

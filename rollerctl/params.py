@@ -127,6 +127,9 @@ class SphereParams:
     radius: float = 0.030  # R [m]
     mass_kg: float = 0.050
     friction: float = 0.8  # [-] Coulomb coefficient, rubber ball on neoprene O-rings
+    #: [m] torsional friction: the moment about its normal a contact holds per newton of
+    #: normal force (a soft finger's contact patch; the simulator's combined value)
+    torsional_friction_m: float = 1.5e-3
 
 
 HAND = HandParams()

@@ -163,8 +163,9 @@ def limited_axes(twist_G: np.ndarray, diag: Diagnostics) -> str:
 
     An axis is judged when its command exceeds numerical noise; it is limited when the QP's
     twist carries less than :data:`LIMITED_FRACTION` of it along the command. The reason is
-    the joints on a bound of the box, else that the configuration cannot produce it (Table
-    II's "none" or a coupling that the other axes' commands forbid).
+    the workspace edge (no grip holds the object further along it: rollerctl.control.hold),
+    else the joints on a bound of the box, else that the configuration cannot produce it
+    (Table II's "none" or a coupling that the other axes' commands forbid).
     """
     judged = np.abs(twist_G) > _JUDGED
     if not judged.any():
@@ -175,8 +176,12 @@ def limited_axes(twist_G: np.ndarray, diag: Diagnostics) -> str:
         return ""
     limits = diag.active_limits
     why = f"joint limit: {', '.join(limits)}" if limits else f"not a motion of {diag.goal} alone"
-    axes = ", ".join(f"{AXES[k][0]}_{AXES[k][1]} at {100 * fraction[k]:.0f} %" for k in short)
-    return f"{axes} ({why})"
+    groups: dict[str, list[str]] = {}
+    for k in short:
+        name = f"{AXES[k][0]}_{AXES[k][1]}"
+        reason = "at the workspace edge" if name in diag.edge else why
+        groups.setdefault(reason, []).append(f"{name} at {100 * fraction[k]:.0f} %")
+    return ", ".join(f"{', '.join(axes)} ({reason})" for reason, axes in groups.items())
 
 
 class ControlLoop:

@@ -53,6 +53,7 @@ class Trace:
     status: list[str] = field(default_factory=list)
     configuration: list[str] = field(default_factory=list)  # the active configuration
     settled: list[bool] = field(default_factory=list)  # goal configuration reached
+    edge: list[tuple[str, ...]] = field(default_factory=list)  # axes stopped at the edge
 
     def average_twist(self) -> np.ndarray:
         """Average achieved twist (ground truth) [m/s, rad/s] over the run, in G."""
@@ -202,4 +203,5 @@ class Lockstep:
             trace.status.append(diag.status if diag is not None else "no command")
             trace.configuration.append(self.controller.active)
             trace.settled.append(self.controller.settled)
+            trace.edge.append(diag.edge if diag is not None else ())
         return trace

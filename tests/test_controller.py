@@ -305,8 +305,11 @@ def test_the_finger_the_object_moves_toward_yields(model, grasps):
         press, effort = _press_and_effort(ctl, cmd, g.q)
         assert press[pusher] == pytest.approx(ctl.settings.preload_rad, abs=PRESS_TOL_RAD)
         assert abs(press[yielder]) < PRESS_TOL_RAD
-        assert effort[pusher] == pytest.approx(grip[pusher])
-        assert effort[yielder] == pytest.approx(2.0 * grip[yielder])
+        # The grip of this tick: the table's, raised by the hold to what 2 mm ahead needs.
+        grip_now = ctl.effort_limits[[0, 3, 6]]
+        assert grip_now == pytest.approx(grip, rel=0.05)
+        assert effort[pusher] == pytest.approx(grip_now[pusher])
+        assert effort[yielder] == pytest.approx(2.0 * grip_now[yielder])
         # At rest the choice stands: the ball stays where the yielding finger holds it.
         cmd, _ = ctl.step(rest, Target(np.zeros(6), "HHx"), DT, DT)
         press, _ = _press_and_effort(ctl, cmd, g.q)

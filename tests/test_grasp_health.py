@@ -112,8 +112,13 @@ def test_a_ball_too_heavy_for_the_grip_is_reported():
 
 
 def test_running_off_the_end_of_travel_is_reported_not_silent():
-    """HHH T_Z up: finger 3 loses the ball after about 8 mm; the controller says so."""
-    loop = Lockstep("HHH")
+    """HHH T_Z up with a fixed grip: finger 3 loses the ball after about 7 mm; it is reported.
+
+    (With the default grip table the workspace edge stops the motion first:
+    ``tests/test_hold.py``; a fixed grip has no edge.)
+    """
+    loop = Lockstep("HHH", grip_effort=0.1)
+    assert loop.controller.hold is None
     t, status = run_until_fault(loop, np.array([0, 0, 0.01, 0, 0, 0]), 1.5)
     assert t is not None and "finger 3" in status, status
 

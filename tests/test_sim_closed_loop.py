@@ -24,7 +24,7 @@ CASES = [
     ("VVV", "RZ", W, 0.02),
     ("VVV", "TY", V, 0.03),
     ("VVx", "RZ", W, 0.02),
-    ("HHx", "TZ", V, 0.03),
+    ("HHx", "TZ", -V, 0.03),  # up, the workspace edge stops it after 9 mm: test_hold.py
     ("HHx", "RY", W, 0.03),
     ("PPx", "RX", W, 0.03),
     ("VVH", "TY", V, 0.05),

@@ -26,6 +26,7 @@ from rollerctl.control.context import N_NU, N_Q, TickContext
 from rollerctl.control.diagnostics import Diagnostics
 from rollerctl.control.grasp_health import GraspHealth, GraspMonitor
 from rollerctl.control.grip import GripTable
+from rollerctl.control.hold import Hold
 from rollerctl.control.interface import Command, JointState, Target
 from rollerctl.control.layout import Layout, make_layout
 from rollerctl.control.problem import QPProblem, assemble
@@ -38,13 +39,13 @@ from rollerctl.estimation import fit_centre
 from rollerctl.exceptions import ContactError
 from rollerctl.grasp_force import grip_table
 from rollerctl.linalg import clamp
-from rollerctl.model import PROXIMAL_IDX, HandModel
+from rollerctl.model import PROXIMAL_IDX, HandModel, RollerKinematics
 from rollerctl.odometry import Odometry
 from rollerctl.params import NOMINAL_SPHERE
 
 __all__ = ["PHASES", "Controller"]
 
-PHASES = ("estimate", "context", "assembly", "solve", "command")
+PHASES = ("estimate", "hold", "context", "assembly", "solve", "command")
 
 
 class Controller:
@@ -60,6 +61,7 @@ class Controller:
         grip: dict[str, np.ndarray] | None = None,
         object_mass_kg: float = NOMINAL_SPHERE.mass_kg,
         friction: float = NOMINAL_SPHERE.friction,
+        torsional_friction_m: float = NOMINAL_SPHERE.torsional_friction_m,
         grip_margin: float = 2.0,
         effort_limits: np.ndarray | None = None,
         solver: QPSolver | None = None,
@@ -77,9 +79,12 @@ class Controller:
                 ``grip_margin`` at each configuration's nominal grasp.
             object_mass_kg: object mass for the grip table [kg].
             friction: Coulomb friction coefficient for the grip table.
+            torsional_friction_m: the contacts' torsional friction [m] (moment per newton of
+                normal force), for the grip where the object is (:mod:`~.hold`).
             grip_margin: factor on gravity the grip must resist.
             effort_limits: one fixed effort vector (9) for every configuration (overrides
-                ``grip``).
+                ``grip``). A given grip (``grip`` or ``effort_limits``) is used as it is:
+                only the default table is raised where the object needs more.
             solver: the QP backend (default: the one ``settings.solver_backend`` names).
         """
         self.model = model or HandModel()
@@ -103,6 +108,20 @@ class Controller:
             self.grip = GripTable(
                 grip_table(self.model, radius, object_mass_kg, friction, grip_margin)
             )
+        #: The grip where the object is and the workspace edge (None: a given grip).
+        self.hold = (
+            Hold(
+                self.model,
+                self.shape,
+                object_mass_kg,
+                friction,
+                torsional_friction_m,
+                grip_margin,
+                settings,
+            )
+            if effort_limits is None and grip is None
+            else None
+        )
         self.solver = solver or make_solver(settings)
         self._nominal_centres: dict[str, np.ndarray] = {}
         #: The transition under way (its stages, the running one), or the settled configuration.
@@ -125,7 +144,7 @@ class Controller:
         self._continuous = ~np.isfinite(self.model.upper_rad)  # joints without end stops
         #: Why the controller holds instead of manipulating (a lost object), until cleared.
         self.fault: str | None = None
-        #: Where the last tick's time went [µs]: estimate, context, assembly, solve, command.
+        #: Where the last tick's time went [µs]: estimate, hold, context, assembly, solve, command.
         self.phase_us: dict[str, float] = dict.fromkeys(PHASES, 0.0)
 
     @property
@@ -160,8 +179,12 @@ class Controller:
 
     @property
     def effort_limits(self) -> np.ndarray:
-        """Effort limits of the command: the grip of the active and goal configurations."""
-        return self.grip.effort(self.active, self.goal)
+        """Effort limits of the command: the grip of the active and goal configurations.
+
+        With the default table, raised to what the object needs where it is (:mod:`~.hold`).
+        """
+        table = self.grip.effort(self.active, self.goal)
+        return table if self.hold is None else self.hold.efforts(table)
 
     def layout_for(self, source: str, goal: str) -> Layout:
         """The layout of a pair of configurations (built once per pair)."""
@@ -193,6 +216,8 @@ class Controller:
         self._expected_press[:] = 0.0
         self.yielding.reset()
         self.reference.reset()
+        if self.hold is not None:
+            self.hold.reset()
         self.clear_fault()
 
     def clear_fault(self) -> None:
@@ -259,12 +284,16 @@ class Controller:
                 self.fault = health.reason
         if self.fault is not None:
             self.centre_hold.reset()
+            if self.hold is not None:
+                self.hold.reset()
             return self._safe(theta, f"fault: {self.fault}", target, grasp=health)
         self.model.update(theta)
         rollers = self.model.roller_kinematics()
         self._fit_contacts(rollers)
         held = self._centre(target, twist_d, elapsed_s)
         t1 = clock()
+        held = self._limit_to_workspace(rollers, held)
+        t1b = clock()
         try:
             ctx = TickContext.build(
                 self.model,
@@ -295,7 +324,8 @@ class Controller:
         command = self._command(theta, q_dot, nu, problem, elapsed_s)
         self.last_command = command
         t5 = clock()
-        for name, a, b in zip(PHASES, (t0, t1, t2, t3, t4), (t1, t2, t3, t4, t5), strict=True):
+        stamps = (t0, t1, t1b, t2, t3, t4, t5)
+        for name, a, b in zip(PHASES, stamps[:-1], stamps[1:], strict=True):
             self.phase_us[name] = 1e6 * (b - a)
         diag = Diagnostics(
             twist=nu.copy(),
@@ -312,8 +342,29 @@ class Controller:
             problem=problem,
             grasp=health,
             warning=self.transition.warning,
+            edge=() if self.hold is None else self.hold.at_edge(twist_d),
         )
         return command, diag
+
+    def _limit_to_workspace(self, rollers: RollerKinematics, target: Target) -> Target:
+        """The target without translations toward the workspace edge (settled, default grip).
+
+        The grip is solved again where the object is (and ahead of the target) as it moves;
+        during a transition the table's grip holds, and the solves restart after it.
+        """
+        if self.hold is None:
+            return target
+        if not self.settled:
+            self.hold.reset()
+            return target
+        self.hold.update(
+            rollers,
+            self.odometry.pose_G.translation,
+            self.layout.pressing,
+            target.twist,
+            self.grip.effort(self.active, self.goal),
+        )
+        return self.hold.limit(target)
 
     def _joint_motion(
         self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float

@@ -44,6 +44,7 @@ class Diagnostics:
     problem: QPProblem | None = None
     grasp: GraspHealth | None = None  # per-finger contact state (None before the first tick)
     warning: str = ""  # what did not go as planned in the last transition (empty: nothing)
+    edge: tuple[str, ...] = ()  # commanded translations stopped at the workspace edge ("T_Y")
 
     @property
     def active_limits(self) -> list[str]:

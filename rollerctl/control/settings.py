@@ -95,6 +95,13 @@ class ControllerSettings:
     loss_time_s: float = 0.06
     slip_speed_m_s: float = 0.005
     slip_time_s: float = 0.05
+    #: Holding the object where it is (rollerctl.control.hold): once the estimated centre
+    #: has moved this far [m] from the last solve, the grip is solved again there; a
+    #: commanded translation stops where no grip up to the ceiling [N·m] holds the object
+    #: this far [m] ahead (the workspace edge).
+    hold_update_m: float = 1e-3
+    hold_lookahead_m: float = 2e-3
+    max_grip_effort: float = 0.5
     #: The commanded twist, per axis, at most this fraction of the speed the joints' velocity
     #: limits allow along it in the goal configuration (rollerctl.control.twist_shaping).
     twist_bound_fraction: float = 0.9
