@@ -87,12 +87,13 @@ def test_a_removed_object_is_reported_within_0_2_s_and_the_rollers_stop():
 
 
 def test_an_object_pushed_out_is_reported_before_it_leaves(unshaped):
-    """A step of 0.49 m/s along T_Y, unshaped: the loss is reported, the ball stays in the hand.
+    """A step of 0.49 m/s along T_Y, unshaped, fixed grip: the loss is reported, the ball stays.
 
     (Shaped, the default, the command is clipped to VVV's 0.11 m/s and ramped, and the ball
-    follows it: ``tests/test_twist_shaping.py``.)
+    follows it: ``tests/test_twist_shaping.py``; with the default grip table the workspace
+    edge stops the push at once: ``tests/test_hold.py``.)
     """
-    loop = Lockstep("VVV", settings=unshaped)
+    loop = Lockstep("VVV", settings=unshaped, grip_effort=0.1)
     loop.run(np.zeros(6), 0.2)
     start = loop.scene.object_state().position_m
     t, status = run_until_fault(loop, np.array([0, 0.49, 0, 0, 0, 0]), 0.5)

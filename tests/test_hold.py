@@ -112,6 +112,17 @@ def test_a_push_stops_at_the_workspace_edge_and_says_so(
     assert any(f"{axis_name} at" in r and "workspace edge" in r for r in reports), reports
 
 
+def test_the_look_ahead_covers_the_braking_distance() -> None:
+    """Slow, 2 mm ahead; at speed, what the command covers in 20 ms plus its braking."""
+    from rollerctl.control.controller import Controller
+
+    hold = Controller(HandModel(), "VVV").hold
+    assert hold.lookahead(0.01) == pytest.approx(0.002)
+    # 0.11 m/s (VVV's bound): 2.2 mm in 20 ms + 0.3 mm braking at 20 m/s²
+    assert hold.lookahead(0.11) == pytest.approx(0.11 * 0.02 + 0.11**2 / 40.0)
+    assert hold.lookahead(0.49) > 0.015
+
+
 def test_a_given_grip_is_used_as_it_is() -> None:
     """A fixed grip (``effort_limits``) is not raised: the hold is the default table's."""
     from rollerctl.control.controller import Controller

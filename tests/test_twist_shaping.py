@@ -117,7 +117,7 @@ def test_a_ball_thrown_out_is_found_lost_once_the_motion_stops(unshaped):
     """
     from rollerctl.sim.lockstep import Lockstep
 
-    loop = Lockstep("HHx", settings=unshaped)
+    loop = Lockstep("HHx", settings=unshaped, grip_effort=0.1)  # fixed: no workspace edge
     twist = np.array([0.49, 0.0, 0.0, 0.0, 0.0, 0.0])
     for _ in range(50):
         loop.tick(twist)

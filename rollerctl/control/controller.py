@@ -292,7 +292,7 @@ class Controller:
         self._fit_contacts(rollers)
         held = self._centre(target, twist_d, elapsed_s)
         t1 = clock()
-        held = self._limit_to_workspace(rollers, held)
+        held = self._limit_to_workspace(rollers, held, elapsed_s)
         t1b = clock()
         try:
             ctx = TickContext.build(
@@ -346,7 +346,9 @@ class Controller:
         )
         return command, diag
 
-    def _limit_to_workspace(self, rollers: RollerKinematics, target: Target) -> Target:
+    def _limit_to_workspace(
+        self, rollers: RollerKinematics, target: Target, elapsed_s: float
+    ) -> Target:
         """The target without translations toward the workspace edge (settled, default grip).
 
         The grip is solved again where the object is (and ahead of the target) as it moves;
@@ -363,6 +365,7 @@ class Controller:
             self.layout.pressing,
             target.twist,
             self.grip.effort(self.active, self.goal),
+            elapsed_s,
         )
         return self.hold.limit(target)
 

@@ -67,9 +67,14 @@ class Hold:
         self.margin = margin
         self.update_m = settings.hold_update_m
         self.lookahead_m = settings.hold_lookahead_m
+        self.lookahead_s = settings.hold_lookahead_s
+        self.decel = settings.max_linear_decel_m_s2
         self.ceiling = settings.max_grip_effort
+        self.rate = settings.grip_rate_n_m_s
         #: Efforts (9) [N·m] where the object is and ahead of it; None: the table's alone.
         self.effort: np.ndarray | None = None
+        #: The efforts commanded: following :attr:`effort` at ``grip_rate_n_m_s`` at most.
+        self.applied: np.ndarray | None = None
         #: Per linear axis (X, Y, Z) and direction (+, −): the workspace edge is there.
         self.blocked = np.zeros((3, 2), dtype=bool)
         self._checked = np.zeros((3, 2), dtype=bool)  # looked ahead since the last solve
@@ -79,7 +84,7 @@ class Hold:
 
     def reset(self) -> None:
         """Forget the solves (a transition, a fault, a new grasp): the table's grip alone."""
-        self.effort = None
+        self.effort = self.applied = None
         self.blocked[:] = False
         self._checked[:] = False
         self._centre_G = None
@@ -92,6 +97,7 @@ class Hold:
         fingers: tuple[int, ...],
         twist_G: np.ndarray,
         table: np.ndarray,
+        elapsed_s: float,
     ) -> None:
         """Solve the grip again if the centre [m] (G) moved, and look ahead of ``twist_G``.
 
@@ -101,7 +107,25 @@ class Hold:
             fingers: the fingers pressing on the object.
             twist_G: the commanded twist [m/s, rad/s] (its translation is looked ahead of).
             table: the grip table's efforts (9) [N·m]: each finger pushes with at least its.
+            elapsed_s: time since the last tick [s] (the grip's slew).
         """
+        self._solve(rollers, centre_G, fingers, twist_G, table)
+        if self.effort is None:
+            self.applied = None
+            return
+        start = table if self.applied is None else self.applied
+        step = self.rate * elapsed_s
+        self.applied = np.clip(self.effort, start - step, start + step)
+
+    def _solve(
+        self,
+        rollers: RollerKinematics,
+        centre_G: np.ndarray,
+        fingers: tuple[int, ...],
+        twist_G: np.ndarray,
+        table: np.ndarray,
+    ) -> None:
+        """At most one solve: where the object is if it moved, else one look-ahead."""
         moved = (
             self._centre_G is None
             or fingers != self._fingers
@@ -123,7 +147,7 @@ class Hold:
                 continue
             self._checked[k, s] = True
             ahead_G = centre_G.copy()
-            ahead_G[k] += _SIGNS[s] * self.lookahead_m
+            ahead_G[k] += _SIGNS[s] * self.lookahead(abs(v))
             effort = self._grip_at(rollers, ahead_G)
             if effort is None:
                 # An edge only from a hold the model explains: where no grip of the model
@@ -132,6 +156,11 @@ class Hold:
             elif self.effort is not None:
                 self.effort = np.maximum(self.effort, effort)
             return  # one solve per tick
+
+    def lookahead(self, speed_m_s: float) -> float:
+        """How far ahead [m] a translation at ``speed_m_s`` is checked: where it could stop."""
+        braking = speed_m_s**2 / (2.0 * self.decel)
+        return max(self.lookahead_m, speed_m_s * self.lookahead_s + braking)
 
     def stopped(self, twist_G: np.ndarray) -> np.ndarray:
         """Mask (3) of ``twist_G``'s translations toward the workspace edge."""
@@ -155,9 +184,9 @@ class Hold:
 
     def efforts(self, table: np.ndarray) -> np.ndarray:
         """The command's effort limits (9): the table's, raised to the grip where it is."""
-        if self.effort is None:
+        if self.applied is None:
             return table
-        return np.maximum(table, self.effort)
+        return np.maximum(table, self.applied)
 
     def _grip_at(self, rollers: RollerKinematics, centre_G: np.ndarray) -> np.ndarray | None:
         """Efforts (9) that hold the object centred at ``centre_G``, None where none does.

@@ -98,10 +98,14 @@ class ControllerSettings:
     #: Holding the object where it is (rollerctl.control.hold): once the estimated centre
     #: has moved this far [m] from the last solve, the grip is solved again there; a
     #: commanded translation stops where no grip up to the ceiling [N·m] holds the object
-    #: this far [m] ahead (the workspace edge).
-    hold_update_m: float = 1e-3
+    #: ahead (the workspace edge), by at least the look-ahead [m], and at speed by what the
+    #: command covers in the time [s] plus its braking distance at max_linear_decel_m_s2;
+    #: the grip follows its solves at most at the rate [N·m/s].
+    hold_update_m: float = 5e-4
     hold_lookahead_m: float = 2e-3
+    hold_lookahead_s: float = 0.02
     max_grip_effort: float = 0.5
+    grip_rate_n_m_s: float = 0.5
     #: The commanded twist, per axis, at most this fraction of the speed the joints' velocity
     #: limits allow along it in the goal configuration (rollerctl.control.twist_shaping).
     twist_bound_fraction: float = 0.9
