@@ -106,12 +106,11 @@ class Hold:
             centre_G: the estimated centre [m].
             fingers: the fingers pressing on the object.
             twist_G: the commanded twist [m/s, rad/s] (its translation is looked ahead of).
-            table: the grip table's efforts (9) [N·m]: each finger pushes with at least its.
+            table: the grip table's efforts (9) [N·m]: each finger pushes with at least that.
             elapsed_s: time since the last tick [s] (the grip's slew).
         """
         self._solve(rollers, centre_G, fingers, twist_G, table)
-        if self.effort is None:
-            self.applied = None
+        if self.effort is None:  # no hold the model explains here: the grip stays as it is
             return
         start = table if self.applied is None else self.applied
         step = self.rate * elapsed_s
