@@ -252,15 +252,16 @@ def test_pure_motions_move_the_ball_the_right_way(tmp_path: Path, mode: str) -> 
 def test_the_ends_of_the_size_range_over_zenoh(tmp_path: Path, radius_m: float) -> None:
     """R 20 and 45 mm through real processes: VVV R_Z and T_Y within ±10 % (issue 9).
 
-    Each rate is measured in the sim's time over the last second of a 1.3 s command (the
-    first 0.3 s is the rollers' ramp), so a descheduled controller slows it only when it
-    misses the 0.2 s twist watchdog.
+    Each rate is measured in the sim's time over the last 2 s of a 2.3 s command (the first
+    0.3 s is the rollers' ramp). A controller descheduled for 0.1 s trips the sim's command
+    timeout and the rollers stop for that long: 5 % of this window, 10 % of the 1 s one this
+    test had (CI read R_Z at 45 mm 0.447 of 0.5 once, as such a stall would; locally 0.4995).
     """
     system = System(tmp_path, mode="VVV", radius_m=radius_m)
     try:
-        for k, lin, ang in [(5, (0, 0, 0), (0, 0, 0.5)), (1, (0, 0.01, 0), (0, 0, 0))]:
+        for k, lin, ang in [(5, (0, 0, 0), (0, 0, 0.5)), (1, (0, 0.005, 0), (0, 0, 0))]:
             system.drive(lin, ang, 0.3)
-            first, last = system.drive(lin, ang, 1.0)
+            first, last = system.drive(lin, ang, 2.0)
             dt = last.stamp - first.stamp
             if k < 3:
                 achieved = (last.position[k] - first.position[k]) / dt
@@ -269,7 +270,7 @@ def test_the_ends_of_the_size_range_over_zenoh(tmp_path: Path, radius_m: float) 
             commanded = (*lin, *ang)[k]
             print(f"R {1e3 * radius_m:.0f} mm, axis {k}: {achieved:.4f} of {commanded}")
             assert achieved / commanded == pytest.approx(1.0, abs=0.10)
-            system.drive([-v for v in lin], [-v for v in ang], 1.3)  # come back
+            system.drive([-v for v in lin], [-v for v in ang], 2.3)  # come back
         status = system.controller_status()
         assert status is not None and status.state != "fault", status
     finally:
