@@ -21,8 +21,8 @@ import pinocchio as pin
 
 from rollerctl.exceptions import ContactError, NoContactSolution
 from rollerctl.linalg import clamp, row_dot
-from rollerctl.model import HandModel
-from rollerctl.params import FINGERS
+from rollerctl.model import HandModel, RollerKinematics
+from rollerctl.params import FINGERS, HandParams
 
 __all__ = [
     "Contact",
@@ -32,6 +32,7 @@ __all__ = [
     "contacts",
     "infinite_roller_gap",
     "pose_from_position",
+    "roller_contacts",
     "solve_proximal",
 ]
 
@@ -232,6 +233,24 @@ def pose_from_position(position_G: np.ndarray, quat_xyzw: np.ndarray | None = No
     return pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.asarray(position_G))
 
 
+def roller_contacts(
+    shape: ObjectShape,
+    object_pose_G: pin.SE3,
+    rollers: RollerKinematics,
+    params: HandParams,
+    fingers: tuple[int, ...],
+) -> RollerContacts:
+    """Contacts of the object with ``rollers`` (the kinematics of ``fingers``, rows in order)."""
+    return shape.contacts_with_rollers(
+        object_pose_G,
+        rollers.centres_G,
+        rollers.axes_G,
+        params.roller_radius,
+        params.roller_length,
+        fingers,
+    )
+
+
 def contacts(
     model: HandModel,
     theta: np.ndarray,
@@ -245,12 +264,8 @@ def contacts(
         model.update(theta)
     if not fingers:
         return {}
-    k = model.roller_kinematics().rows(fingers)
-    p = model.params
-    found = shape.contacts_with_rollers(
-        object_pose_G, k.centres_G, k.axes_G, p.roller_radius, p.roller_length, fingers
-    )
-    return found.as_dict()
+    rollers = model.roller_kinematics().rows(fingers)
+    return roller_contacts(shape, object_pose_G, rollers, model.params, fingers).as_dict()
 
 
 def solve_proximal(

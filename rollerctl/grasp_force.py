@@ -219,9 +219,7 @@ def hold_grip(
         except SolverError:
             grips.append(_grip_qp(*args, 0.0, **kwargs))
     heavy, light = grips
-    if (light.effort > heavy.effort).any():
-        return replace(heavy, effort=np.maximum(heavy.effort, light.effort))
-    return heavy
+    return replace(heavy, effort=np.maximum(heavy.effort, light.effort))
 
 
 def _floor_normals_N(model: HandModel, cs: dict[int, Contact]) -> np.ndarray:

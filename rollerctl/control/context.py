@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from rollerctl.contact import ObjectShape, RollerContacts
+from rollerctl.contact import ObjectShape, RollerContacts, roller_contacts
 from rollerctl.grasp import object_point_maps, roller_point_jacobians
 from rollerctl.model import HandModel, RollerKinematics
 
@@ -139,14 +139,7 @@ class TickContext:
         used = rollers.rows(fingers)
         p = model.params
         if fingers:
-            contacts = shape.contacts_with_rollers(
-                object_pose_G,
-                used.centres_G,
-                used.axes_G,
-                p.roller_radius,
-                p.roller_length,
-                fingers,
-            )
+            contacts = roller_contacts(shape, object_pose_G, used, p, fingers)
             rows = ContactRows.of(contacts, used, object_pose_G.translation)
         else:
             empty = np.zeros((0, 3))

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from rollerctl.configurations import TWIST_AXES
-from rollerctl.contact import ObjectShape, pose_from_position
+from rollerctl.contact import ObjectShape, pose_from_position, roller_contacts
 from rollerctl.control.interface import Target
 from rollerctl.control.settings import ControllerSettings
 from rollerctl.exceptions import SolverError
@@ -109,34 +109,32 @@ class Hold:
             table: the grip table's efforts (9) [N·m]: each finger pushes with at least that.
             elapsed_s: time since the last tick [s] (the grip's slew).
         """
-        self._solve(rollers, centre_G, fingers, twist_G, table)
+        if self._moved(centre_G, fingers):  # one solve per tick: here, or one look-ahead
+            self._centre_G, self._fingers = centre_G.copy(), fingers
+            self.blocked[:] = False
+            self._checked[:] = False
+            self._least = table[PROXIMAL_IDX[[i - 1 for i in fingers]]]
+            self.effort = self._grip_at(rollers, centre_G)
+        else:
+            self._look_ahead(rollers, centre_G, twist_G)
         if self.effort is None:  # no hold the model explains here: the grip stays as it is
             return
         start = table if self.applied is None else self.applied
         step = self.rate * elapsed_s
         self.applied = np.clip(self.effort, start - step, start + step)
 
-    def _solve(
-        self,
-        rollers: RollerKinematics,
-        centre_G: np.ndarray,
-        fingers: tuple[int, ...],
-        twist_G: np.ndarray,
-        table: np.ndarray,
-    ) -> None:
-        """At most one solve: where the object is if it moved, else one look-ahead."""
-        moved = (
+    def _moved(self, centre_G: np.ndarray, fingers: tuple[int, ...]) -> bool:
+        """Whether the last solve is stale: the centre moved, or other fingers press."""
+        return (
             self._centre_G is None
             or fingers != self._fingers
             or np.linalg.norm(centre_G - self._centre_G) >= self.update_m
         )
-        if moved:
-            self._centre_G, self._fingers = centre_G.copy(), fingers
-            self.blocked[:] = False
-            self._checked[:] = False
-            self._least = table[PROXIMAL_IDX[[i - 1 for i in fingers]]]
-            self.effort = self._grip_at(rollers, centre_G)
-            return  # one solve per tick: the look-ahead on the next
+
+    def _look_ahead(
+        self, rollers: RollerKinematics, centre_G: np.ndarray, twist_G: np.ndarray
+    ) -> None:
+        """Check the first commanded translation not yet checked since the last solve."""
         for k in range(3):
             v = twist_G[k]
             if abs(v) <= _MOVING_M_S:
@@ -154,7 +152,7 @@ class Hold:
                 self.blocked[k, s] = self.effort is not None
             elif self.effort is not None:
                 self.effort = np.maximum(self.effort, effort)
-            return  # one solve per tick
+            return
 
     def lookahead(self, speed_m_s: float) -> float:
         """How far ahead [m] a translation at ``speed_m_s`` is checked: where it could stop."""
@@ -196,14 +194,11 @@ class Hold:
         """
         if not self._fingers:
             return None
-        p = self.model.params
-        used = rollers.rows(self._fingers)
-        found = self.shape.contacts_with_rollers(
+        found = roller_contacts(
+            self.shape,
             pose_from_position(centre_G),
-            used.centres_G,
-            used.axes_G,
-            p.roller_radius,
-            p.roller_length,
+            rollers.rows(self._fingers),
+            self.model.params,
             self._fingers,
         )
         if not found.on_side.all():
