@@ -2,16 +2,24 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 
 from rollerctl.contact import Contact, ObjectShape, contacts
+from rollerctl.control.settings import DEFAULT_SETTINGS
 from rollerctl.grasp import ContactType, build_grasp
 from rollerctl.model import HandModel
 from rollerctl.odometry import integrate_pose, twist_from_joint_rates
 from rollerctl.params import FINGERS
 
-__all__ = ["KinematicPlant"]
+__all__ = ["RIGID_SETTINGS", "KinematicPlant"]
+
+#: The controller's settings for this plant: its contacts are rigid (no compression for
+#: the contact fit to expect).
+RIGID_SETTINGS = replace(DEFAULT_SETTINGS, contact_stiffness_n_m=math.inf)
 
 
 class KinematicPlant:

@@ -130,6 +130,9 @@ class SphereParams:
     #: [m] torsional friction: the moment about its normal a contact holds per newton of
     #: normal force (a soft finger's contact patch; the simulator's combined value)
     torsional_friction_m: float = 1.5e-3
+    #: [N/m] normal stiffness of a contact (the rollers' neoprene layer; the simulator's
+    #: value): a squeezed contact is compressed by f_n / k
+    contact_stiffness_n_m: float = 1.0e4
 
 
 HAND = HandParams()

@@ -139,7 +139,7 @@ class ContactParams:
     neoprene_lateral_friction: float = 1.0  # [-] reference surface; pair μ = object's
     torsional_friction_m: float = NOMINAL_SPHERE.torsional_friction_m  # [m] combined spinning
     rolling_friction_m: float = 5e-5  # [m] combined rolling friction
-    stiffness_n_m: float = 1.0e4  # [N/m] neoprene layer
+    stiffness_n_m: float = NOMINAL_SPHERE.contact_stiffness_n_m  # [N/m] neoprene layer
     damping_n_s_m: float = 20.0  # [N·s/m]
 
 

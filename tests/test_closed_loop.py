@@ -22,7 +22,7 @@ from rollerctl.control import (
     Target,
 )
 from rollerctl.grasp import ContactType
-from rollerctl.kinematic_plant import KinematicPlant
+from rollerctl.kinematic_plant import RIGID_SETTINGS, KinematicPlant
 from rollerctl.odometry import integrate_pose
 from rollerctl.params import NOMINAL_SPHERE
 
@@ -31,11 +31,9 @@ SOFT12 = {1: ContactType.SOFT, 2: ContactType.SOFT}
 POINT123 = {1: ContactType.POINT, 2: ContactType.POINT, 3: ContactType.POINT}
 
 
-def _setup(model, mode, settings=None):
+def _setup(model, mode, settings=RIGID_SETTINGS):
     g = nominal_grasp(mode, R, model)
-    ctl = (
-        Controller(model, mode) if settings is None else Controller(model, mode, settings=settings)
-    )
+    ctl = Controller(model, mode, settings=settings)
     plant = KinematicPlant(model, Sphere(R), g.q, pin.SE3(np.eye(3), g.object_position_G))
     return ctl, plant
 

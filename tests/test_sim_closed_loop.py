@@ -110,3 +110,22 @@ def test_the_estimate_reads_vvv_r_z_at_the_object_s_own_radius(radius_m, mass_kg
     read = pin.log3(trace.estimate_rotation_G[-1] @ trace.estimate_rotation_G[0].T)[2]
     assert true > 0.9  # [rad] the ball turned
     assert read / true == pytest.approx(1.0, abs=0.005)
+
+
+@pytest.mark.parametrize(
+    ("mode", "radius_m", "axis", "speed"),
+    [("VVx", 0.03, "TY", 0.01), ("VVx", 0.045, "TY", -0.01), ("VVH", 0.045, "TY", 0.005)],
+)
+def test_the_contact_fit_reads_a_squeeze_as_a_squeeze(mode, radius_m, axis, speed):
+    """Aimed at the grip's compression, the fit keeps the estimate within 0.5 mm.
+
+    Where the normals lean alike a squeeze read as a move is magnified: aimed at zero gap,
+    VV× moved 10 mm along Y ended 1.2–1.6 mm ahead, and VVH at 45 mm (all three normals
+    0.15 up) read the first squeeze as 2.3 mm of height and kept it.
+    """
+    loop = Lockstep(mode, radius_m=radius_m)
+    loop.run(np.zeros(6), 0.2)
+    trace = loop.run(_unit(axis, speed), 1.0)
+    moved = np.linalg.norm(trace.position_G[-1] - trace.position_G[0])
+    assert moved > 0.8 * abs(speed)  # [m] it moved
+    assert trace.estimate_position_error_m() < 0.5e-3

@@ -16,12 +16,14 @@ from rollerctl.configurations import MODES, coupling_weights, nominal_grasp
 from rollerctl.contact import Sphere
 from rollerctl.control import DEFAULT_SETTINGS, Controller, JointState, Target
 from rollerctl.grasp import ContactType
-from rollerctl.kinematic_plant import KinematicPlant
+from rollerctl.kinematic_plant import RIGID_SETTINGS, KinematicPlant
 from rollerctl.model import HandModel
 
 DATA = Path(__file__).parent / "data" / "trajectories.npz"
 #: The recorded figures were made with this backend; the same one replays them.
 SETTINGS = replace(DEFAULT_SETTINGS, solver_backend="proxsuite")
+#: ... on the kinematic plant, whose contacts are rigid.
+KINEMATIC_SETTINGS = replace(RIGID_SETTINGS, solver_backend="proxsuite")
 EVERY = 10  # one recorded row per EVERY ticks
 MOTIONS = {
     "HHx": np.array([0.002, 0.0, 0.003, 0.0, 0.0, 0.0]),
@@ -48,7 +50,7 @@ def _row(cmd, diag, ctl, extra) -> np.ndarray:
 def kinematic(model: HandModel, mode: str) -> np.ndarray:
     """300 ticks of a Table II motion and back, the controller on a kinematic plant."""
     g = nominal_grasp(mode, R, model)
-    ctl = Controller(model, mode, settings=SETTINGS)
+    ctl = Controller(model, mode, settings=KINEMATIC_SETTINGS)
     plant = KinematicPlant(model, Sphere(R), g.q, pin.SE3(np.eye(3), g.object_position_G))
     q_dot = np.zeros(9)
     rows = []
@@ -65,7 +67,7 @@ def kinematic(model: HandModel, mode: str) -> np.ndarray:
 def transitions(model: HandModel) -> np.ndarray:
     """Eight transitions in a row from VVV, 400 ticks each, on a kinematic plant."""
     g = nominal_grasp("VVV", R, model)
-    ctl = Controller(model, "VVV", settings=SETTINGS)
+    ctl = Controller(model, "VVV", settings=KINEMATIC_SETTINGS)
     plant = KinematicPlant(model, Sphere(R), g.q, pin.SE3(np.eye(3), g.object_position_G))
     q_dot = np.zeros(9)
     rows = []

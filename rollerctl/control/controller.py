@@ -495,7 +495,8 @@ class Controller:
         """
         gain = self.settings.contact_fit_gain
         fingers = self.contact_fingers()
-        if gain <= 0.0 or not fingers:
+        compression_m = self._compression_m(fingers)
+        if gain <= 0.0 or not fingers or compression_m is None:
             return
         p = self.model.params
         try:
@@ -506,11 +507,37 @@ class Controller:
                 fingers,
                 p.roller_radius,
                 p.roller_length,
+                target_gap_m=-compression_m,
                 iterations=self.settings.contact_fit_iterations,
             )
         except ContactError:
             return
         self.odometry.correct_position(centre, gain)
+
+    def _compression_m(self, fingers: tuple[int, ...]) -> float | None:
+        """The contacts' mean compression [m] under the grip, f_n / k (last tick's rows).
+
+        A pressing finger pushes with its effort limit: along its contact normal that is
+        the effort over the normal's arm about its proximal axis (the normal row's proximal
+        entry, [m/rad]). The fit aims at this gap below zero: read as a move, a squeeze is
+        magnified where the normals lean alike (in VV× moved along Y, 0.3 mm read as
+        1.9 mm along Y). None on the first tick of compliant contacts (no rows yet: the
+        fit waits, rather than read the squeeze as a move).
+        """
+        stiffness = self.settings.contact_stiffness_n_m
+        problem = self.last_problem
+        if not math.isfinite(stiffness):
+            return 0.0
+        if problem is None:
+            return None
+        ctx = problem.context
+        seen = [i for i in fingers if i in ctx.fingers]
+        if not seen:
+            return 0.0
+        columns = [PROXIMAL_IDX[i - 1] for i in seen]
+        arms_m = np.abs(ctx.rows.normal[[ctx.index(i) for i in seen], columns])
+        forces_n = self.effort_limits[columns] / np.maximum(arms_m, 1e-3)
+        return float(forces_n.mean()) / stiffness
 
     def _command(
         self,

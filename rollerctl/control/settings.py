@@ -65,6 +65,10 @@ class ControllerSettings:
     contact_fit_gain: float = 1.0
     #: Gauss-Newton steps of that fit per tick (it runs every tick: one step keeps up).
     contact_fit_iterations: int = 1
+    #: Normal stiffness [N/m] of the contacts the fit sees: it aims at the gap f_n / k
+    #: below zero that the grip compresses them by (``math.inf``: rigid contacts, as in
+    #: :class:`rollerctl.kinematic_plant.KinematicPlant`).
+    contact_stiffness_n_m: float = NOMINAL_SPHERE.contact_stiffness_n_m
     #: Centre hold (rollerctl.control.centre_hold): at rest, the estimated centre is
     #: brought back to where the hand stopped along the configuration's pure translation
     #: axes, with this gain [1/s], its reference within the band of the estimate [m], the

@@ -37,7 +37,7 @@ from rollerctl.control.centre_hold import held_axes
 from rollerctl.control.roles import Role, transition_roles
 from rollerctl.exceptions import PlanningError
 from rollerctl.grasp import ContactType
-from rollerctl.kinematic_plant import KinematicPlant
+from rollerctl.kinematic_plant import RIGID_SETTINGS, KinematicPlant
 from rollerctl.model import HandModel
 from rollerctl.planning.decomposition import rotation_about
 from rollerctl.planning.motions import CENTRE_SPEED_M_S, WORKING_CENTRES
@@ -160,7 +160,9 @@ def _closed_loop(
     source = state.configuration
     shape = Sphere(radius_m)
     start_G = pin.SE3(state.object_pose_G)
-    controller = Controller(model, source, object_pose_G=start_G, shape=shape)
+    controller = Controller(
+        model, source, object_pose_G=start_G, shape=shape, settings=RIGID_SETTINGS
+    )
     plant = KinematicPlant(model, shape, state.theta_rad, start_G)
     types = plant_contacts(source, goal)
     q_dot = np.zeros(9)
