@@ -10,6 +10,7 @@ from rollerctl.services.control_loop import MAX_CATCH_UP_S, ControlLoop
 
 from rollerctl.configurations import nominal_grasp
 from rollerctl.control import Controller
+from rollerctl.kinematic_plant import RIGID_SETTINGS
 from rollerctl.messages import JointState
 from rollerctl.params import JOINT_NAMES, NOMINAL_SPHERE
 
@@ -47,7 +48,8 @@ class RecordingController(Controller):
 @pytest.fixture
 def setup(model):
     clock = FakeClock()
-    ctl = RecordingController(model, "VVV")
+    # The joints stay at the model's nominal grasp: rigid contacts, nothing compressed.
+    ctl = RecordingController(model, "VVV", settings=RIGID_SETTINGS)
     loop = ControlLoop(ctl, PERIOD_S, clock=clock, wall_clock=lambda: 0.0)
     grasp = nominal_grasp("VVV", NOMINAL_SPHERE.radius, model)
     return clock, ctl, loop, grasp.q.copy()
