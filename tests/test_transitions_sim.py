@@ -38,6 +38,23 @@ def test_a_turn_first_brings_the_centre_onto_the_pivot_axes(cell, planned_mm):
     assert r.centre_move_mm < BOUNDS.centre_move_mm, r
 
 
+@pytest.mark.parametrize(
+    ("cell", "radius_m"), [("HHH>VVV", 0.03), ("HHH>VVH", 0.03), ("HHx>VVV", 0.02)]
+)
+def test_the_centre_is_held_while_fingers_1_and_2_turn(cell, radius_m):
+    """Within 3 mm of where the turn started: HHH → VVV at 30 mm moved it 6.8 mm unheld.
+
+    The pivots roll the ball about the line through fingers 1 and 2's contacts, which
+    misses the centre when finger 3 turns too or when the fingers lean (3.1 mm at 20 mm).
+    """
+    r = run_cell(
+        Ball(radius_m, NOMINAL_SPHERE.mass_kg, NOMINAL_SPHERE.friction), parse_transition(cell)
+    )
+    assert r.ran and not r.dropped and r.held, r
+    assert r.centre_move_mm < BOUNDS.centre_move_mm, r
+    assert r.achieved_pct == pytest.approx(100.0, abs=BOUNDS.achieved_pct), r
+
+
 def test_a_switch_into_vvh_ends_off_the_x_axis_at_its_nominal_centre():
     """VVV → VVH: the ball on the X axis is moved 6 mm toward finger 3, VVH's T_Y after it."""
     r = run_cell(NOMINAL, parse_transition("VVV>VVH"))

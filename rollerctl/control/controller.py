@@ -135,6 +135,10 @@ class Controller:
             settings.centre_hold_band_m,
             settings.centre_hold_speed_m_s,
         )
+        #: Holds the centre where a turn of fingers 1 and 2 started (no band: the turn's).
+        self.turn_hold = CentreHold(
+            settings.turn_hold_gain_1_s, math.inf, settings.centring_speed_m_s
+        )
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None
         self.last_command: Command | None = None
@@ -431,6 +435,7 @@ class Controller:
         if t.entered != self._entered:
             self._entered = t.entered
             self.centre_hold.reset()
+            self.turn_hold.reset()
         self.layout = self.layout_for(*t.pair)
 
     def nominal_grasp(self, name: str) -> Grasp:
@@ -466,10 +471,26 @@ class Controller:
         """The target the QP tracks: the centring stage's, or the user's with the hold."""
         velocity = self.transition.centre_velocity(self.odometry.pose_G.translation, elapsed_s)
         self._follow_transition()
-        if velocity is None:
-            return self._hold_centre(target, twist_d)
-        twist = np.concatenate((velocity, np.zeros(3)))
-        return Target(twist, target.configuration, None)
+        if velocity is not None:
+            return Target(np.concatenate((velocity, np.zeros(3))), target.configuration, None)
+        if self.transition.turning_fingers_1_2:
+            return self._hold_turn(target, twist_d)
+        return self._hold_centre(target, twist_d)
+
+    def _hold_turn(self, target: Target, twist_d: np.ndarray) -> Target:
+        """The target while fingers 1 and 2 turn: the centre held where the turn started.
+
+        Under no-slip their pivots roll the object about the line through their two
+        contacts; off the nominal size (the fingers lean) or with finger 3 turning too,
+        that line misses the centre, which the turn then moves by several millimetres. The
+        rollers and proximals can take much of it back, if the centre's error outweighs
+        the twist's others (``turn_hold_weight``).
+        """
+        s = self.settings
+        fix = self.turn_hold.correction(self.odometry.pose_G.translation, np.ones(3, dtype=bool))
+        weights = np.ones(6) if target.weights is None else np.array(target.weights, dtype=float)
+        weights[:3] *= s.turn_hold_weight
+        return Target(np.concatenate((fix, twist_d[3:])), target.configuration, weights)
 
     def _hold_centre(self, target: Target, twist_d: np.ndarray) -> Target:
         """The target with the centre hold's correction: at rest, outside a transition.

@@ -148,6 +148,11 @@ class Transition:
             return self.source, self.source
         return self.goal, self.goal
 
+    @property
+    def turning_fingers_1_2(self) -> bool:
+        """Fingers 1 and 2's pivots turn in the running stage (a V/P ↔ H switch)."""
+        return self.stage == "turn" and self.source[:2] != self.goal[:2]
+
     def turn_centre_G(self) -> np.ndarray:
         """Where the centre is on fingers 1 and 2's pivot axes [m] (G), for this object."""
         return self.nominal_centre_G(CENTRE_CONFIGURATION)
