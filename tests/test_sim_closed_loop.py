@@ -113,17 +113,24 @@ def test_the_estimate_reads_vvv_r_z_at_the_object_s_own_radius(radius_m, mass_kg
 
 
 @pytest.mark.parametrize(
-    ("mode", "radius_m", "axis", "speed"),
-    [("VVx", 0.03, "TY", 0.01), ("VVx", 0.045, "TY", -0.01), ("VVH", 0.045, "TY", 0.005)],
+    ("mode", "radius_m", "mass_kg", "axis", "speed"),
+    [
+        ("VVx", 0.03, 0.05, "TY", 0.01),
+        ("VVx", 0.045, 0.05, "TY", -0.01),
+        ("VVH", 0.045, 0.05, "TY", 0.005),
+        ("HHx", 0.02, 0.2, "TZ", 0.01),
+    ],
 )
-def test_the_contact_fit_reads_a_squeeze_as_a_squeeze(mode, radius_m, axis, speed):
+def test_the_contact_fit_reads_a_squeeze_as_a_squeeze(mode, radius_m, mass_kg, axis, speed):
     """Aimed at the grip's compression, the fit keeps the estimate within 0.5 mm.
 
     Where the normals lean alike a squeeze read as a move is magnified: aimed at zero gap,
     VV× moved 10 mm along Y ended 1.2–1.6 mm ahead, and VVH at 45 mm (all three normals
-    0.15 up) read the first squeeze as 2.3 mm of height and kept it.
+    0.15 up) read the first squeeze as 2.3 mm of height and kept it. HH× lifting a heavy
+    20 mm ball onto the top of its rollers, where the fingers close across the normals:
+    the effort over the normal's own arm read centimetres of compression (8.8 mm off).
     """
-    loop = Lockstep(mode, radius_m=radius_m)
+    loop = Lockstep(mode, radius_m=radius_m, mass_kg=mass_kg)
     loop.run(np.zeros(6), 0.2)
     trace = loop.run(_unit(axis, speed), 1.0)
     moved = np.linalg.norm(trace.position_G[-1] - trace.position_G[0])

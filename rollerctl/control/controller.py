@@ -538,12 +538,16 @@ class Controller:
     def _compression_m(self, fingers: tuple[int, ...]) -> float | None:
         """The contacts' mean compression [m] under the grip, f_n / k (last tick's rows).
 
-        A pressing finger pushes with its effort limit: along its contact normal that is
-        the effort over the normal's arm about its proximal axis (the normal row's proximal
-        entry, [m/rad]). The fit aims at this gap below zero: read as a move, a squeeze is
-        magnified where the normals lean alike (in VV× moved along Y, 0.3 mm read as
-        1.9 mm along Y). None on the first tick of compliant contacts (no rows yet: the
-        fit waits, rather than read the squeeze as a move).
+        A pressing finger pushes with its effort limit: the effort over the lever of its
+        proximal at the contact (the contact point's speed per unit proximal rate, [m/rad]).
+        That is the normal force where the finger closes along the normal, as in every
+        nominal grasp; where it closes across it (HH× lifted onto the top of its rollers)
+        the torque goes into friction and the effort over the normal's own arm, which
+        vanishes there, would read centimetres of compression. The fit aims at this gap
+        below zero: read as a move, a squeeze is magnified where the normals lean alike
+        (in VV× moved along Y, 0.3 mm read as 1.9 mm along Y). None on the first tick of
+        compliant contacts (no rows yet: the fit waits, rather than read the squeeze as a
+        move).
         """
         stiffness = self.settings.contact_stiffness_n_m
         problem = self.last_problem
@@ -556,8 +560,8 @@ class Controller:
         if not seen:
             return 0.0
         columns = [PROXIMAL_IDX[i - 1] for i in seen]
-        arms_m = np.abs(ctx.rows.normal[[ctx.index(i) for i in seen], columns])
-        forces_n = self.effort_limits[columns] / np.maximum(arms_m, 1e-3)
+        levers = ctx.rows.linear[[ctx.index(i) for i in seen], :, columns]  # (K, 3) [m/rad]
+        forces_n = self.effort_limits[columns] / np.sqrt((levers**2).sum(axis=1))
         return float(forces_n.mean()) / stiffness
 
     def _command(
