@@ -124,12 +124,20 @@ def test_running_off_the_end_of_travel_is_reported_not_silent():
     assert t is not None and "finger 3" in status, status
 
 
-def test_the_centring_after_a_switch_is_not_judged_and_a_loss_is_found_after_it():
-    """PP× → VVH: the press is not judged while the switch centres the ball; a loss is, after.
+def _take_the_ball_away(loop: Lockstep) -> None:
+    scene = loop.scene
+    pybullet.resetBasePositionAndOrientation(
+        scene.object, [0.5, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=scene.client
+    )
+
+
+def test_a_ball_taken_away_while_the_switch_centres_it_is_found_at_once():
+    """PP× → VVH: no press is judged while the switch centres the ball, yet a loss is found.
 
     After the pivots, the switch rolls the ball to VVH's centre, toward finger 3, which
-    retreats: over processes its press fell to 0.3° of 1° for 60 ms, a false loss. A ball
-    taken away then is found once the switch has ended.
+    retreats: over processes its press fell to 0.3° of 1° for 60 ms, a false loss, so the
+    press is not judged then. A ball taken away is found all the same, within 0.2 s: the
+    fingers close through where it is.
     """
     loop = Lockstep("PPx")
     loop.run(np.zeros(6), 0.2)
@@ -140,18 +148,30 @@ def test_the_centring_after_a_switch_is_not_judged_and_a_loss_is_found_after_it(
         if not ctl.layout.in_transition:
             break
     assert not ctl.layout.in_transition and not ctl.settled  # the centring runs
-    scene = loop.scene
-    pybullet.resetBasePositionAndOrientation(
-        scene.object, [0.5, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=scene.client
-    )
-    settled_at = None
-    for k in range(round(4.0 / TICK_S)):
-        diag = loop.tick(np.zeros(6))
-        if settled_at is None and ctl.settled:
-            settled_at = k * TICK_S
-        if diag.status.startswith("fault"):
-            assert settled_at is not None, "judged while the switch was centring the ball"
-            assert k * TICK_S - settled_at < 0.2
-            assert "lost the object" in diag.status
-            return
-    pytest.fail(f"no fault in 4 s (settled at {settled_at})")
+    _take_the_ball_away(loop)
+    t, status = run_until_fault(loop, np.zeros(6), 0.5)
+    assert t is not None and t < 0.2, status
+    assert "nothing there" in status
+
+
+@pytest.mark.parametrize(("source", "goal"), [("VVV", "HHx"), ("VVx", "HHH")])
+def test_a_ball_taken_away_during_the_turn_is_found_within_0_2_s(source, goal):
+    """Mid-turn the targets lead or lag the pivots and no press is judged: the gaps are.
+
+    Fingers 1 and 2 turning from V, where the contact normals leave the centre no room to
+    absorb both closing (a switch from H, or with finger 3 on the ball too, fits a sphere
+    wherever the rollers are: that loss is found by the press once the switch ends).
+    """
+    loop = Lockstep(source)
+    loop.run(np.zeros(6), 0.2)
+    loop.mode = goal
+    ctl = loop.controller
+    loop.run(np.zeros(6), 0.3)
+    assert ctl.transition.stage == "turn"
+    _take_the_ball_away(loop)
+    t, status = run_until_fault(loop, np.zeros(6), 0.5)
+    assert t is not None and t < 0.2, status
+    assert "nothing there" in status
+    loop.run(np.zeros(6), 0.1)
+    rollers = loop.scene.joint_state().velocity_rad_s[[2, 5, 8]]
+    assert np.abs(rollers).max() < 0.1

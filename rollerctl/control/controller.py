@@ -403,6 +403,7 @@ class Controller:
         problem, command = self.last_problem, self.last_command
         press = np.full(3, np.nan)
         slip = np.full(3, np.nan)
+        gap = np.full(3, np.nan)
         ctx = problem.context
         closing = problem.proximal_closing
         x = np.concatenate((theta_dot, self.odometry.twist))
@@ -413,6 +414,8 @@ class Controller:
                 press[i - 1] = closing[i - 1] * (command.position_rad[j] - theta[j])
             if problem.layout.roles[i] in DRIVING:
                 slip[i - 1] = speed[k]
+            if i in problem.layout.pressing:
+                gap[i - 1] = ctx.contacts.gap_m[k]
         # While one finger of an opposed pair yields under a commanded motion, the other
         # pushes the object along and may run onto its own target without losing it; during
         # a transition the pivots turn, and in its last stages the controller moves the
@@ -427,7 +430,7 @@ class Controller:
         expected = self._expected_press if judged else np.zeros(3)
         # The opposite pairs of last tick's contacts, as the yielding policy found them.
         opposed = self.yielding.opposed
-        return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed)
+        return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed, gap)
 
     def _follow_transition(self) -> None:
         """The layout of the transition's running stage; the centre hold restarts per stage."""

@@ -14,6 +14,16 @@
   While a finger yields or a transition runs, no finger is judged: the yielding one has no
   press to lose, the opposite one pushes the object along and may run onto its own target
   while still on it, and turning pivots make the targets lead or lag.
+  A finger that closes through where the object is has lost it too, whatever runs: its
+  contact gap at the estimate (fitted to the measured contacts) below ``-compression_m``
+  (a squeezed contact is compressed a fraction of a millimetre; more is the finger inside
+  the object) for ``loss_time_s``. The fit keeps the gaps consistent while the object is
+  there (−0.42 mm at the deepest over the 30 transitions at 20, 30 and 45 mm); the fingers
+  of a dropped object close on nothing, across where it was (−2.7 mm 40 ms after a ball
+  slid out of VVH → VVV). It needs contacts that leave the centre no room: two V rollers
+  closing on nothing can only be fitted along the line between them. Two H rollers fit a
+  sphere above or below them wherever they are, and three contacts fit one anywhere: a
+  ball gone from those mid-switch is found by the press once the switch ends.
 - **Slipping**: the measured joint rates disagree with the estimated object twist at the
   contact (the no-slip residual of the estimate's rows) by more than ``slip_speed_m_s`` for
   ``slip_time_s``.
@@ -59,11 +69,13 @@ class GraspMonitor:
     def __init__(self, settings: ControllerSettings) -> None:
         self.settings = settings
         self._low_s = np.zeros(len(FINGERS))  # how long each finger's press has been low
+        self._through_s = np.zeros(len(FINGERS))  # ... its contact inside the object
         self._slip_s = np.zeros(len(FINGERS))
 
     def reset(self) -> None:
         """Forget the timers."""
         self._low_s[:] = 0.0
+        self._through_s[:] = 0.0
         self._slip_s[:] = 0.0
 
     def update(
@@ -73,6 +85,7 @@ class GraspMonitor:
         slip_m_s: np.ndarray,
         elapsed_s: float,
         opposed: np.ndarray | None = None,
+        gap_m: np.ndarray | None = None,
     ) -> GraspHealth:
         """This tick's health.
 
@@ -84,6 +97,8 @@ class GraspMonitor:
             elapsed_s: time since the last update [s].
             opposed: (3, 3) per pair of fingers, whether their contacts oppose each other
                 (None: no pair does).
+            gap_m: per finger (3), a pressing finger's contact gap at the estimate [m]
+                (NaN: not pressing; None: none known).
         """
         s = self.settings
         judged = expected_press_rad > 0.25 * s.preload_rad
@@ -92,9 +107,12 @@ class GraspMonitor:
             blocked = judged & ~low
             low &= ~(opposed & blocked[None, :]).any(axis=1)
         self._low_s = np.where(low, self._low_s + elapsed_s, 0.0)
+        inside = np.zeros(len(FINGERS), dtype=bool) if gap_m is None else gap_m < -s.compression_m
+        self._through_s = np.where(inside, self._through_s + elapsed_s, 0.0)
         slipping = slip_m_s > s.slip_speed_m_s  # NaN (no contact) compares False
         self._slip_s = np.where(slipping, self._slip_s + elapsed_s, 0.0)
-        lost = self._low_s >= s.loss_time_s
+        through = self._through_s >= s.loss_time_s
+        lost = (self._low_s >= s.loss_time_s) | through
         slips = self._slip_s >= s.slip_time_s
         if not (lost.any() or slips.any()):  # the common case
             states = {
@@ -104,7 +122,13 @@ class GraspMonitor:
         states: dict[int, str] = {}
         reasons: list[str] = []
         for k, i in enumerate(FINGERS):
-            if lost[k]:
+            if through[k]:
+                states[i] = LOST
+                reasons.append(
+                    f"finger {i} lost the object (closed {1e3 * -gap_m[k]:.1f} mm into where it "
+                    "is: nothing there)"
+                )
+            elif lost[k]:
                 states[i] = LOST
                 reasons.append(
                     f"finger {i} lost the object (reached its target: press "
