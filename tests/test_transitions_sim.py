@@ -55,6 +55,19 @@ def test_the_centre_is_held_while_fingers_1_and_2_turn(cell, radius_m):
     assert r.achieved_pct == pytest.approx(100.0, abs=BOUNDS.achieved_pct), r
 
 
+def test_a_heavy_ball_keeps_the_switch_s_grip_into_the_goal():
+    """VV× → HH× at 20 mm, 200 g, μ 0.5: held through the switch and HH×'s T_Z+ after it.
+
+    The switch's grip (0.45 N·m) fell to HH×'s table (0.12) when it ended, the hold began
+    to slew up from there, and the ball fell out.
+    """
+    r = run_cell(Ball(0.02, 0.2, 0.5), parse_transition("VVx>HHx"))
+    assert r.ran and not r.dropped and r.held, r
+    assert r.transition_s is not None and r.transition_s <= BOUNDS.transition_s, r
+    assert r.achieved_pct == pytest.approx(100.0, abs=BOUNDS.achieved_pct), r
+    assert r.statuses == ["solved"], r
+
+
 def test_a_switch_into_vvh_ends_off_the_x_axis_at_its_nominal_centre():
     """VVV → VVH: the ball on the X axis is moved 6 mm toward finger 3, VVH's T_Y after it."""
     r = run_cell(NOMINAL, parse_transition("VVV>VVH"))

@@ -356,12 +356,13 @@ class Controller:
         """The target without translations toward the workspace edge (settled, default grip).
 
         The grip is solved again where the object is (and ahead of the target) as it moves;
-        during a transition the table's grip holds, and the solves restart after it.
+        during a transition the grip does not fall below what it was (nor the table's), and
+        the solves restart from it after the switch.
         """
         if self.hold is None:
             return target
         if not self.settled:
-            self.hold.reset()
+            self.hold.reset(carry=self.effort_limits)
             return target
         self.hold.update(
             rollers,

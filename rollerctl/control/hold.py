@@ -82,9 +82,18 @@ class Hold:
         self._fingers: tuple[int, ...] = ()
         self._least = np.zeros(0)  # the table's effort of each finger pressing [N·m]
 
-    def reset(self) -> None:
-        """Forget the solves (a transition, a fault, a new grasp): the table's grip alone."""
-        self.effort = self.applied = None
+    def reset(self, carry: np.ndarray | None = None) -> None:
+        """Forget the solves (a transition, a fault, a new grasp).
+
+        Args:
+            carry: the efforts (9) [N·m] commanded now, which the grip keeps (at least the
+                table's) and resumes from, slewing to the next solves; None: the table's
+                grip alone. A transition carries its grip into the goal: VV× → HH× at
+                20 mm/200 g/μ 0.5 dropped the ball when its 0.45 N·m fell to HH×'s table
+                (0.12) and the hold began to slew up from there.
+        """
+        self.effort = None
+        self.applied = None if carry is None else np.array(carry, dtype=float)
         self.blocked[:] = False
         self._checked[:] = False
         self._centre_G = None
