@@ -566,7 +566,7 @@ class Controller:
         columns = [PROXIMAL_IDX[i - 1] for i in seen]
         levers = ctx.rows.linear[[ctx.index(i) for i in seen], :, columns]  # (K, 3) [m/rad]
         forces_n = self.effort_limits[columns] / np.sqrt((levers**2).sum(axis=1))
-        return float(forces_n.mean()) / stiffness
+        return float(forces_n.sum()) / (len(forces_n) * stiffness)
 
     def _command(
         self,
