@@ -55,6 +55,22 @@ def test_the_centre_is_held_while_fingers_1_and_2_turn(cell, radius_m):
     assert r.achieved_pct == pytest.approx(100.0, abs=BOUNDS.achieved_pct), r
 
 
+@pytest.mark.parametrize("radius_m", [0.03, 0.045])
+def test_a_joining_finger_waits_for_the_turn_and_the_estimate_follows_it(radius_m):
+    """VV× → HHH: finger 3 stays 1 mm off the ball until the pivots are 3° from their targets.
+
+    It used to meet the ball 10° early and hold it: the ball stopped at 80° while the pivots
+    turned on to 90° and the estimate read it turning with them (9.2° off at 30 mm; at
+    45 mm the switch never finished).
+    """
+    r = run_cell(
+        Ball(radius_m, NOMINAL_SPHERE.mass_kg, NOMINAL_SPHERE.friction), parse_transition("VVx>HHH")
+    )
+    assert r.ran and not r.dropped and r.held, r
+    assert r.transition_s is not None and r.transition_s <= BOUNDS.transition_s, r
+    assert r.orientation_error_deg < BOUNDS.orientation_deg, r
+
+
 def test_a_heavy_ball_keeps_the_switch_s_grip_into_the_goal():
     """VV× → HH× at 20 mm, 200 g, μ 0.5: held through the switch and HH×'s T_Z+ after it.
 

@@ -127,6 +127,9 @@ def make_layout(model: HandModel, source: str, goal_name: str, s: ControllerSett
             s.approach_weight * w_linear,
             s.approach_gain_1_s,
             s.approach_rate_m_s,
+            tuple(driven),
+            s.approach_clearance_m,
+            s.approach_near_rad,
         )
         if of_role(Role.APPROACH)
         else None

@@ -38,6 +38,10 @@ class ControllerSettings:
     compression_m: float = 1e-3
     approach_gain_1_s: float = 10.0  # joining finger's closing rate per metre of gap [1/s]
     approach_rate_m_s: float = 0.03  # ... bounded to this speed
+    #: ... stopping this short of the object [m] while the turning pivots are farther than
+    #: approach_near_rad from their targets (a joining roller on the object early holds it)
+    approach_clearance_m: float = 1e-3
+    approach_near_rad: float = math.radians(3.0)
     transition_rate_rad_s: float = 1.0  # pivot rate during a transition
     pivot_tolerance_rad: float = math.radians(0.5)  # transition done below this
     contact_tolerance_m: float = 2e-4  # a joining finger is in contact below this gap

@@ -1,7 +1,11 @@
 """Approach: a joining finger closes its gap, ``w_a (n_kᵀ v_rel − rate(gap))²``, softly.
 
-The closing rate is ``k_a · gap`` bounded to ``±v_a``: fast from afar, slowing as the roller
-meets the object. Soft, so that the transition never fights the grasp for it.
+The closing rate is ``k_a · (gap − c)`` bounded to ``±v_a``: fast from afar, slowing as the
+roller meets the object. Soft, so that the transition never fights the grasp for it. While
+the turning pivots are more than ``near_rad`` from their targets, the finger stops ``c``
+short of the object (``clearance_m``; 0 after): a joining roller that touches the object
+before the turn ends holds it, and the pivots turn on against it (VV× → HHH: finger 3 met
+the ball 10° early, which stopped turning while the estimate read it turning on).
 """
 
 from __future__ import annotations
@@ -28,11 +32,23 @@ class Approach(Term):
         weight_s2_m2: float,
         gain_1_s: float,
         rate_max_m_s: float,
+        pivots: tuple[tuple[int, float], ...] = (),
+        clearance_m: float = 0.0,
+        near_rad: float = 0.0,
     ) -> None:
         self.fingers = fingers
         self.weight = np.full(len(fingers), weight_s2_m2)
         self.gain_1_s = gain_1_s
         self.rate_max_m_s = rate_max_m_s
+        self.pivots = pivots  # (joint index, target [rad]) of the pivots the turn drives
+        self.clearance_m = clearance_m
+        self.near_rad = near_rad
+
+    def clearance(self, ctx: TickContext) -> float:
+        """How far short of the object [m] the joining fingers stop this tick."""
+        theta = ctx.theta_rad
+        turning = any(abs(t - float(theta[j])) > self.near_rad for j, t in self.pivots)
+        return self.clearance_m if turning else 0.0
 
     def gaps_m(self, ctx: TickContext) -> np.ndarray:
         """The joining fingers' gaps [m] this tick."""
@@ -41,5 +57,6 @@ class Approach(Term):
     def residual(self, ctx: TickContext, target: Target, box: Box) -> Residual:
         """Normal rows toward the bounded closing rate [m/s]."""
         k = [ctx.index(i) for i in self.fingers]
-        rate = clamp(self.gain_1_s * ctx.contacts.gap_m[k], -self.rate_max_m_s, self.rate_max_m_s)
+        gap = ctx.contacts.gap_m[k] - self.clearance(ctx)
+        rate = clamp(self.gain_1_s * gap, -self.rate_max_m_s, self.rate_max_m_s)
         return Residual(ctx.rows.normal[k], rate, self.weight)
