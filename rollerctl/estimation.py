@@ -19,9 +19,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from rollerctl.contact import ObjectShape
+from rollerctl.contact import ObjectShape, roller_contacts
 from rollerctl.linalg import clamp, symmetric_eigen
 from rollerctl.model import HandModel, RollerKinematics
+from rollerctl.params import HandParams
 
 __all__ = ["CLEAR_M", "MAX_STEP_M", "MIN_OBSERVABILITY", "fit_centre", "fit_centre_to_contacts"]
 
@@ -55,8 +56,7 @@ def fit_centre(
     pose_G: pin.SE3,
     rollers: RollerKinematics,
     fingers: tuple[int, ...],
-    roller_radius_m: float,
-    roller_length_m: float,
+    params: HandParams,
     target_gap_m: float = 0.0,
     iterations: int = 2,
     clear_m: float = CLEAR_M,
@@ -69,8 +69,7 @@ def fit_centre(
         rollers: the roller kinematics of ``fingers`` (rows in that order), from the
             measured joints.
         fingers: fingers in contact.
-        roller_radius_m: roller radius r.
-        roller_length_m: roller length L.
+        params: the hand's dimensions (roller radius and length).
         target_gap_m: the gap the fit aims at (negative: the contacts' compression).
         iterations: Gauss-Newton iterations.
         clear_m: a finger this far from the object at the start is clear of it (weight 0;
@@ -84,14 +83,7 @@ def fit_centre(
     if not fingers:
         return position, gaps0
     for it in range(iterations):
-        found = shape.contacts_with_rollers(
-            pin.SE3(pose_G.rotation, position),
-            rollers.centres_G,
-            rollers.axes_G,
-            roller_radius_m,
-            roller_length_m,
-            fingers,
-        )
+        found = roller_contacts(shape, pin.SE3(pose_G.rotation, position), rollers, params, fingers)
         if it == 0:
             gaps0 = found.gap_m
             # A finger clear of the object does not measure its centre: each contact counts
@@ -133,14 +125,12 @@ def fit_centre_to_contacts(
     """
     if update:
         model.update(theta)
-    p = model.params
     centre, gaps0 = fit_centre(
         shape,
         pose_G,
         model.roller_kinematics().rows(fingers),
         fingers,
-        p.roller_radius,
-        p.roller_length,
+        model.params,
         target_gap_m,
         iterations,
         clear_m,

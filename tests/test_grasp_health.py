@@ -22,6 +22,14 @@ def run_until_fault(loop: Lockstep, twist: np.ndarray, seconds: float) -> tuple[
     return None, status
 
 
+def _take_the_ball_away(loop: Lockstep) -> None:
+    """Move the ball far out of the hand (the controller is not told)."""
+    scene = loop.scene
+    pybullet.resetBasePositionAndOrientation(
+        scene.object, [0.5, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=scene.client
+    )
+
+
 NORMAL = [
     ("VVV", [0, 0, 0, 0, 0, 0.5]),
     ("VVV", [0, 0.01, 0, 0, 0, 0]),
@@ -74,10 +82,7 @@ def test_a_removed_object_is_reported_within_0_2_s_and_the_rollers_stop():
     """The ball taken out of the hand: fault within 0.2 s, naming the fingers; rollers stop."""
     loop = Lockstep("VVV")
     loop.run(np.zeros(6), 0.2)
-    scene = loop.scene
-    pybullet.resetBasePositionAndOrientation(
-        scene.object, [0.5, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=scene.client
-    )
+    _take_the_ball_away(loop)
     t, status = run_until_fault(loop, np.array([0, 0, 0, 0, 0, 0.5]), 0.5)
     assert t is not None and t < 0.2, status
     assert "lost the object" in status
@@ -122,13 +127,6 @@ def test_running_off_the_end_of_travel_is_reported_not_silent():
     assert loop.controller.hold is None
     t, status = run_until_fault(loop, np.array([0, 0, 0.01, 0, 0, 0]), 1.5)
     assert t is not None and "finger 3" in status, status
-
-
-def _take_the_ball_away(loop: Lockstep) -> None:
-    scene = loop.scene
-    pybullet.resetBasePositionAndOrientation(
-        scene.object, [0.5, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=scene.client
-    )
 
 
 def test_a_ball_taken_away_while_the_switch_centres_it_is_found_at_once():

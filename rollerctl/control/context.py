@@ -149,6 +149,11 @@ class TickContext:
             rows = ContactRows(np.zeros((0, ROWS_PER_CONTACT, N_X)))
         return cls(theta_rad, object_pose_G, horizon_s, fingers, contacts, rows)
 
+    def pivot_error_rad(self, pivots: tuple[tuple[int, float], ...]) -> float:
+        """Largest |target − θ| [rad] over ``pivots`` ((joint index, target) pairs; 0: none)."""
+        theta = self.theta_rad
+        return max((abs(t - float(theta[j])) for j, t in pivots), default=0.0)
+
     def index(self, finger: int) -> int:
         """Row of ``finger`` in :attr:`contacts` and :attr:`rows`."""
         return self.fingers.index(finger)

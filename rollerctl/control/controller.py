@@ -46,6 +46,9 @@ from rollerctl.params import NOMINAL_SPHERE
 __all__ = ["PHASES", "Controller"]
 
 PHASES = ("estimate", "hold", "context", "assembly", "solve", "command")
+#: Every linear axis (X, Y, Z): what the turn hold holds (read-only, shared by every tick).
+_ALL_LINEAR = np.ones(3, dtype=bool)
+_ALL_LINEAR.flags.writeable = False
 
 
 class Controller:
@@ -491,7 +494,7 @@ class Controller:
         the twist's others (``turn_hold_weight``).
         """
         s = self.settings
-        fix = self.turn_hold.correction(self.odometry.pose_G.translation, np.ones(3, dtype=bool))
+        fix = self.turn_hold.correction(self.odometry.pose_G.translation, _ALL_LINEAR)
         weights = np.ones(6) if target.weights is None else np.array(target.weights, dtype=float)
         weights[:3] *= s.turn_hold_weight
         return Target(np.concatenate((fix, twist_d[3:])), target.configuration, weights)
@@ -523,15 +526,13 @@ class Controller:
         compression_m = self._compression_m(fingers)
         if gain <= 0.0 or not fingers or compression_m is None:
             return
-        p = self.model.params
         try:
             centre, _ = fit_centre(
                 self.shape,
                 self.odometry.pose_G,
                 rollers.rows(fingers),
                 fingers,
-                p.roller_radius,
-                p.roller_length,
+                self.model.params,
                 target_gap_m=-compression_m,
                 iterations=self.settings.contact_fit_iterations,
             )

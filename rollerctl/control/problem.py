@@ -76,8 +76,7 @@ class QPProblem:
     @property
     def pivot_error_rad(self) -> float:
         """Largest |target − θ| over the pivots with a target (a transition's distance)."""
-        theta = self.context.theta_rad
-        return max((abs(t - float(theta[j])) for j, t in self.layout.pivot_errors), default=0.0)
+        return self.context.pivot_error_rad(self.layout.pivot_errors)
 
     @property
     def approach_gap_m(self) -> float:

@@ -46,9 +46,7 @@ class Approach(Term):
 
     def clearance(self, ctx: TickContext) -> float:
         """How far short of the object [m] the joining fingers stop this tick."""
-        theta = ctx.theta_rad
-        turning = any(abs(t - float(theta[j])) > self.near_rad for j, t in self.pivots)
-        return self.clearance_m if turning else 0.0
+        return self.clearance_m if ctx.pivot_error_rad(self.pivots) > self.near_rad else 0.0
 
     def gaps_m(self, ctx: TickContext) -> np.ndarray:
         """The joining fingers' gaps [m] this tick."""
