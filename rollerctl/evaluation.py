@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import re
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -85,6 +86,7 @@ class Bounds:
     orientation_deg: float = 2.0
     transition_s: float = 3.0
     centre_move_mm: float = 3.0
+    said_short_pct: float = 10.0  # a shortfall beyond this the status must name [%]
 
 
 BOUNDS = Bounds()
@@ -222,6 +224,8 @@ class CellResult:
     planned_move_mm: float = 0.0  # the switch's centring stages (rollerctl.control.centring)
     edge: list[str] = field(default_factory=list)  # axes stopped at the workspace edge
     statuses: list[str] = field(default_factory=list)  # controller statuses seen
+    # What status/controller said was short during the motion ("T_Z (joint limit: …)").
+    reported: list[str] = field(default_factory=list)
     wall_s: float = 0.0
 
     @property
@@ -239,8 +243,10 @@ class CellResult:
         elif self.held is False:
             out.append(f"lost finger {','.join(map(str, self.lost_fingers))}")
         if self.achieved_pct is not None and abs(self.achieved_pct - 100.0) > bounds.achieved_pct:
-            at_edge = f" ({', '.join(self.edge)} at the workspace edge)" if self.edge else ""
-            out.append(f"achieved {self.achieved_pct:.0f} %{at_edge}")
+            said = f" (said: {'; '.join(self.reported)})" if self.reported else ""
+            out.append(f"achieved {self.achieved_pct:.0f} %{said}")
+        if self.short_unreported(bounds):
+            out.append("short, and the status did not say so")
         if self.position_error_mm is not None and self.position_error_mm > bounds.position_mm:
             out.append(f"estimate {self.position_error_mm:.1f} mm")
         if (
@@ -261,6 +267,20 @@ class CellResult:
             out.append("status " + "/".join(s for s in self.statuses if s != "solved"))
         return out
 
+    def short_unreported(self, bounds: Bounds = BOUNDS) -> bool:
+        """Whether the motion fell short beyond ``said_short_pct`` with its axis never named.
+
+        The status names a short axis as "T_Z at 62 % (reason)" (issue 9, item 5); a cell
+        whose ground truth fell further short than that while it never did is a status that
+        hid a failure.
+        """
+        if self.achieved_pct is None or self.achieved_pct >= 100.0 - bounds.said_short_pct:
+            return False
+        motion = self.cell if self.kind == "motion" else TRANSITION_MOTION[self.cell[-3:]]
+        axis = motion.split()[-1]  # "TZ+" of "HHx TZ+"
+        name = f"{axis[0]}_{axis[1]}"  # status/controller's name of the axis: "T_Z"
+        return not any(name in said for said in self.reported)
+
     def to_json(self) -> dict:
         """A JSON-ready dict (the ball flattened, the missed bounds added)."""
         d = asdict(self)
@@ -270,6 +290,9 @@ class CellResult:
 
 
 # --------------------------------------------------------------------------- one cell
+_PERCENT = re.compile(r" at -?\d+ %")  # the figure of a limited axis ("T_Z at 62 %")
+
+
 def _touching(loop) -> set[int]:
     return {c.finger for c in loop.scene.contacts() if c.distance_m < CONTACT_GAP_M}
 
@@ -287,6 +310,7 @@ def _run_motion(loop, motion: Motion, result: CellResult) -> None:
     result.commanded = float(twist[k])
     result.achieved_pct = 100.0 * float(trace.average_twist()[k]) / float(twist[k])
     result.edge = sorted({axis for axes in trace.edge for axis in axes})
+    result.reported = sorted({_PERCENT.sub("", said) for said in trace.limited if said})
     _checkpoint(loop, trace, motion.configuration, result)
     result.statuses = sorted({*result.statuses, *_statuses(trace)})
 

@@ -54,6 +54,7 @@ class Trace:
     configuration: list[str] = field(default_factory=list)  # the active configuration
     settled: list[bool] = field(default_factory=list)  # goal configuration reached
     edge: list[tuple[str, ...]] = field(default_factory=list)  # axes stopped at the edge
+    limited: list[str] = field(default_factory=list)  # what status/controller says is short
 
     def average_twist(self) -> np.ndarray:
         """Average achieved twist (ground truth) [m/s, rad/s] over the run, in G."""
@@ -204,4 +205,5 @@ class Lockstep:
             trace.configuration.append(self.controller.active)
             trace.settled.append(self.controller.settled)
             trace.edge.append(diag.edge if diag is not None else ())
+            trace.limited.append(self.loop.stats.limited)
         return trace

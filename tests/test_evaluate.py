@@ -10,6 +10,7 @@ from rollerctl.commands.evaluate import main
 from rollerctl.evaluation import (
     BOUNDS,
     Ball,
+    CellResult,
     all_transitions,
     parse_motion,
     run_cell,
@@ -62,6 +63,35 @@ def test_a_ball_without_a_controller_is_a_reported_cell_not_a_crash():
     assert "VVV" in result.outcome
     assert result.outside() == [result.outcome]
     assert result.achieved_pct is None
+
+
+def test_a_stall_is_a_shortfall_the_status_names():
+    """HH× T_Z+ lifting a 200 g ball of 20 mm stalls near the end of its second: 86 % true.
+
+    The cell records what ``status/controller`` said was short, and the stall is among it.
+    """
+    result = run_cell(Ball(0.02, 0.2, 0.5), parse_motion("HHx:TZ+"))
+    assert result.achieved_pct < 100.0 - BOUNDS.said_short_pct
+    assert any(said.startswith("T_Z (") for said in result.reported), result.reported
+    assert not result.short_unreported()
+
+
+def test_a_shortfall_the_status_never_named_is_outside_the_bounds():
+    """The audit of item 5: short beyond 10 % with the axis unnamed is flagged, named is not."""
+    ball = Ball(0.03, 0.05, 0.8)
+    short = CellResult(ball, "HHx TZ+", "motion", achieved_pct=80.0)
+    assert short.short_unreported()
+    assert "short, and the status did not say so" in short.outside()
+    short.reported = ["T_X (not a motion of HHx alone)"]  # another axis named
+    assert short.short_unreported()
+    short.reported = ["T_Z (at the workspace edge)"]
+    assert not short.short_unreported()
+    assert short.outside() == ["achieved 80 % (said: T_Z (at the workspace edge))"]
+    switch = CellResult(ball, "HHH>VVx", "transition", achieved_pct=85.0, transition_s=1.0)
+    assert switch.short_unreported()  # VV×'s motion after the switch: R_Z+
+    switch.reported = ["R_Z (joint limit: roller_1)"]
+    assert not switch.short_unreported()
+    assert not CellResult(ball, "HHx TZ+", "motion", achieved_pct=91.0).short_unreported()
 
 
 def test_workers_give_the_figures_of_one_process():
