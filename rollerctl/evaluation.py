@@ -216,6 +216,10 @@ class CellResult:
     achieved_pct: float | None = None  # achieved / commanded [%] (ground truth)
     position_error_mm: float | None = None  # worst over the cell's checkpoints
     orientation_error_deg: float | None = None
+    #: The estimate's stated orientation uncertainty at the end [deg] (None: not known),
+    #: and whether a checkpoint's error was beyond both it and the 2° bound.
+    orientation_uncertainty_deg: float | None = None
+    beyond_stated: bool = False
     held: bool | None = None  # every used roller touches the ball at every checkpoint
     lost_fingers: list[int] = field(default_factory=list)
     dropped: bool = False  # fewer than two rollers touch the ball at some checkpoint
@@ -253,7 +257,11 @@ class CellResult:
             self.orientation_error_deg is not None
             and self.orientation_error_deg > bounds.orientation_deg
         ):
-            out.append(f"estimate {self.orientation_error_deg:.1f}°")
+            stated = self.orientation_uncertainty_deg
+            said = f" (stated ±{stated:.1f}°)" if stated is not None else ""
+            out.append(f"estimate {self.orientation_error_deg:.1f}°{said}")
+        if self.beyond_stated:
+            out.append("orientation off beyond its stated uncertainty")
         if self.kind == "transition":
             if self.transition_s is None:
                 out.append(f"switch unfinished in {TRANSITION_TIMEOUT_S:g} s")
@@ -321,6 +329,10 @@ def _checkpoint(loop, trace, config_name: str, result: CellResult) -> None:
     rot_deg = math.degrees(trace.estimate_orientation_error_rad())
     result.position_error_mm = max(result.position_error_mm or 0.0, pos_mm)
     result.orientation_error_deg = max(result.orientation_error_deg or 0.0, rot_deg)
+    stated = trace.orientation_uncertainty_rad[-1]
+    result.orientation_uncertainty_deg = None if stated is None else math.degrees(stated)
+    limit = max(BOUNDS.orientation_deg, result.orientation_uncertainty_deg or math.inf)
+    result.beyond_stated = result.beyond_stated or rot_deg > limit
     touching = _touching(loop)
     lost = set(configuration(config_name).used) - touching
     result.lost_fingers = sorted({*result.lost_fingers, *lost})

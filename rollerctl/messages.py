@@ -324,6 +324,10 @@ class ObjectState(msgspec.Struct, kw_only=True):
     #: after a start or restart, until a measured pose or a reset sets it): the orientation
     #: field is then only where the integration started.
     orientation_known: bool = True
+    #: How far the orientation may be off [rad] (the controller's estimate: the slip its
+    #: joints see and its model's drift since the orientation was last set); None: not
+    #: stated (a sensor, the sim, or an orientation not known).
+    orientation_uncertainty_rad: float | None = None
 
     def __post_init__(self) -> None:
         _vector("position", self.position, 3)
@@ -332,6 +336,13 @@ class ObjectState(msgspec.Struct, kw_only=True):
         _vector("angular", self.angular, 3)
         _stamp(self.stamp)
         _name("source", self.source)
+        if self.orientation_uncertainty_rad is not None:
+            _finite("orientation_uncertainty_rad", [self.orientation_uncertainty_rad])
+            if self.orientation_uncertainty_rad < 0.0:
+                raise ValidationError(
+                    "out_of_range",
+                    f"orientation_uncertainty_rad {self.orientation_uncertainty_rad} < 0",
+                )
         if any(abs(x) > MAX_OBJECT_POSITION_M for x in self.position):
             raise ValidationError("out_of_range", f"position {self.position} m")
         norm = math.sqrt(sum(q * q for q in self.orientation))

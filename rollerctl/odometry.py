@@ -8,6 +8,18 @@ best explains the measured joint rates through the no-slip model of the contacts
 is integrated over the period (centre: p += v dt; orientation: R ← exp3(ω dt) R, ω in G).
 An external measurement (motion capture, vision, the sim's ground truth in tests) is blended
 in by a complementary filter: position and rotation moved a fraction ``gain`` toward it.
+
+The orientation is dead reckoning: nothing the joints measure fixes it, so its error can
+only grow between measurements. :attr:`Odometry.orientation_uncertainty_rad` says by how
+much it may have. It grows, per tick, by what the last tier of rows (the spin of contacts
+whose spin may slip) says and the twist does not explain,
+
+    dσ = (‖J θ̇ − Gᵀ ν‖_last tier + DRIFT · ‖ω‖) dt,
+
+a torsional slip the joints see: two such contacts that disagree leave the rotation they
+alone observe (about the line through two point contacts) anywhere between their readings.
+``DRIFT`` covers the model's error where nothing slips (the contact geometry, compliance).
+A measured pose takes back its gain's share of it; a reset to a known pose clears it.
 """
 
 from __future__ import annotations
@@ -20,7 +32,11 @@ from scipy.linalg.lapack import dpotrf, dpotrs
 
 from rollerctl.linalg import symmetric_eigen
 
-__all__ = ["Odometry", "Rows", "integrate_pose", "twist_from_joint_rates"]
+__all__ = ["ORIENTATION_DRIFT", "Odometry", "Rows", "integrate_pose", "twist_from_joint_rates"]
+
+#: Orientation error the estimate may gather where nothing slips [rad per rad turned]: the
+#: three-ball matrix's transitions and motions err by at most 0.5 % of their turn there.
+ORIENTATION_DRIFT = 0.01
 
 
 #: Rows ``J θ̇ = Gᵀ ν`` of one tier of evidence: (J (m × 9), Gᵀ (m × 6)).
@@ -68,22 +84,33 @@ class Odometry:
     def __init__(self, pose_G: pin.SE3) -> None:
         self.pose_G = pin.SE3(pose_G)
         self.twist = np.zeros(6)
+        #: How far the orientation may be from the truth [rad] (module docstring).
+        self.orientation_uncertainty_rad = 0.0
 
     def reset(self, pose_G: pin.SE3) -> None:
         """Restart from a known pose."""
         self.pose_G = pin.SE3(pose_G)
         self.twist = np.zeros(6)
+        self.orientation_uncertainty_rad = 0.0
 
     def integrate(self, tiers: Sequence[Rows], theta_dot: np.ndarray, dt: float) -> np.ndarray:
         """Advance the estimate by the twist the joint rates imply over ``dt``; returns ν."""
         nu = twist_from_joint_rates(tiers, theta_dot)
         self.twist = nu
         self.pose_G = integrate_pose(self.pose_G, nu, dt)
+        slip = 0.0
+        if tiers and len(tiers[-1][0]):
+            J, G_T = tiers[-1]
+            slip = float(np.linalg.norm(J @ theta_dot - G_T @ nu))
+        self.orientation_uncertainty_rad += (
+            slip + ORIENTATION_DRIFT * float(np.linalg.norm(nu[3:]))
+        ) * dt
         return nu
 
     def correct(self, measured_pose_G: pin.SE3, gain: float) -> None:
         """Complementary blend toward a measured pose (gain 0: ignore, 1: replace)."""
         gain = float(np.clip(gain, 0.0, 1.0))
+        self.orientation_uncertainty_rad *= 1.0 - gain
         p = self.pose_G.translation + gain * (measured_pose_G.translation - self.pose_G.translation)
         delta = pin.log3(measured_pose_G.rotation @ self.pose_G.rotation.T)
         r = pin.exp3(gain * delta) @ self.pose_G.rotation

@@ -112,6 +112,7 @@ class TickOutput:
     diagnostics: Diagnostics | None
     measured: bool = False  # an external pose measurement was blended in this tick
     orientation_known: bool = True  # the controller knows the estimate's orientation
+    orientation_uncertainty_rad: float | None = None  # how far it may be off (None: unknown)
     lifecycle: str = HOLDING  # the grasp's lifecycle state (rollerctl.control.lifecycle)
     lifecycle_reason: str = ""  # why the last close or release ended as it did
 
@@ -155,6 +156,7 @@ class TickOutput:
             source="feedback" if self.measured else "odometry",
             stamp=stamp,
             orientation_known=self.orientation_known,
+            orientation_uncertainty_rad=self.orientation_uncertainty_rad,
         )
 
 
@@ -409,13 +411,21 @@ class ControlLoop:
             out = self._hold(
                 diag.status if diag.status.startswith("fault") else f"qp {diag.status}"
             )
-            return TickOutput(out.command, diag, measured is not None, ctl.orientation_known)
+            return TickOutput(
+                out.command,
+                diag,
+                measured is not None,
+                ctl.orientation_known,
+                ctl.orientation_uncertainty_rad,
+            )
         cmd = self._message(command)
         self._last_good = cmd
         s.ticks += 1
         s.detail = "running"
         s.record_tick_us((time.perf_counter() - t0) * 1e6)
-        return TickOutput(cmd, diag, measured is not None, ctl.orientation_known)
+        return TickOutput(
+            cmd, diag, measured is not None, ctl.orientation_known, ctl.orientation_uncertainty_rad
+        )
 
     def _lifecycle_tick(
         self, joints: MeasuredJoints, twist_G: np.ndarray, elapsed_s: float

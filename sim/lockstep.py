@@ -55,6 +55,8 @@ class Trace:
     settled: list[bool] = field(default_factory=list)  # goal configuration reached
     edge: list[tuple[str, ...]] = field(default_factory=list)  # axes stopped at the edge
     limited: list[str] = field(default_factory=list)  # what status/controller says is short
+    #: The estimate's stated orientation uncertainty [rad] (None: orientation not known).
+    orientation_uncertainty_rad: list[float | None] = field(default_factory=list)
 
     def average_twist(self) -> np.ndarray:
         """Average achieved twist (ground truth) [m/s, rad/s] over the run, in G."""
@@ -117,9 +119,13 @@ class Lockstep:
         grasp = nominal_grasp(mode, radius_m)
         model = HandModel()
         efforts = None if grip_effort is None else uniform_grip(model, grip_effort)
+        # Placed by the scene in the nominal grasp, unturned: the estimate starts knowing its
+        # orientation (from an open hand it knows only the centre it finds).
+        placed = pin.SE3(np.eye(3), grasp.object_position_G) if start == "grasp" else None
         controller = Controller(
             model,
             mode,
+            object_pose_G=placed,
             shape=Sphere(radius_m),
             object_mass_kg=mass_kg,
             friction=friction,
@@ -206,4 +212,5 @@ class Lockstep:
             trace.settled.append(self.controller.settled)
             trace.edge.append(diag.edge if diag is not None else ())
             trace.limited.append(self.loop.stats.limited)
+            trace.orientation_uncertainty_rad.append(self.controller.orientation_uncertainty_rad)
         return trace

@@ -209,6 +209,7 @@ def test_the_estimate_says_when_its_orientation_is_unknown(setup):
     clock, ctl, loop, theta = setup
     out = tick(loop, clock, theta)
     assert out.object_state(0.0).orientation_known is False
+    assert out.object_state(0.0).orientation_uncertainty_rad is None  # nothing to bound
     pose = ctl.object_pose_G
     measured = ObjectState(
         position=pose.translation.tolist(),
@@ -220,5 +221,7 @@ def test_the_estimate_says_when_its_orientation_is_unknown(setup):
     clock.now_s += PERIOD_S
     out = loop.tick(state(theta), clock.now_s, None, clock.now_s, measured)
     assert out.object_state(0.0).orientation_known is True
+    stated = out.object_state(0.0).orientation_uncertainty_rad
+    assert stated == ctl.odometry.orientation_uncertainty_rad and 0.0 <= stated < 1e-3
     ctl.reset(pin.SE3(pose), "VVV")
     assert ctl.orientation_known

@@ -94,6 +94,21 @@ def test_a_shortfall_the_status_never_named_is_outside_the_bounds():
     assert not CellResult(ball, "HHx TZ+", "motion", achieved_pct=91.0).short_unreported()
 
 
+def test_the_estimate_states_the_orientation_error_it_cannot_see():
+    """VV× R_Z at 45 mm tips the ball unseen (over 2°); the stated uncertainty covers it.
+
+    The contacts' spin rows disagree there; at the nominal ball the error and the statement
+    are both small.
+    """
+    tipped = run_cell(Ball(0.045, 0.05, 0.8), parse_motion("VVx:RZ+"))
+    assert tipped.orientation_error_deg > BOUNDS.orientation_deg
+    assert tipped.orientation_uncertainty_deg >= tipped.orientation_error_deg
+    assert not tipped.beyond_stated
+    assert "(stated ±" in "; ".join(tipped.outside())
+    nominal = run_cell(Ball(0.03, 0.05, 0.8), parse_motion("VVV:RZ+"))
+    assert nominal.orientation_error_deg < nominal.orientation_uncertainty_deg < 1.0
+
+
 def test_workers_give_the_figures_of_one_process():
     """--jobs 2 (spawned workers) reproduces the serial figures: the lockstep is deterministic."""
     ball = Ball(NOMINAL_SPHERE.radius, NOMINAL_SPHERE.mass_kg, NOMINAL_SPHERE.friction)

@@ -133,6 +133,8 @@ def test_missing_stamp_defaults_to_now() -> None:
         (ObjectState, _with(OBJECT, orientation=[0, 0, 1]), "wrong_length"),
         (ObjectState, _with(OBJECT, position=[1e3, 0, 0]), "out_of_range"),
         (ObjectState, _with(OBJECT, source=""), "bad_name"),
+        (ObjectState, _with(OBJECT, orientation_uncertainty_rad=-0.1), "out_of_range"),
+        (ObjectState, _with(OBJECT, orientation_uncertainty_rad="small"), "schema"),
         (Status, _with(STATUS, state="broken"), "unknown_state"),
         (Status, _with(STATUS, component="a/b"), "bad_name"),
         (Status, _with(STATUS, counters={"x": "many"}), "schema"),

@@ -9,7 +9,7 @@ import pytest
 from rollerctl.configurations import nominal_grasp
 from rollerctl.contact import Sphere, contacts, pose_from_position
 from rollerctl.grasp import ContactType, build_grasp
-from rollerctl.odometry import Odometry, integrate_pose, twist_from_joint_rates
+from rollerctl.odometry import ORIENTATION_DRIFT, Odometry, integrate_pose, twist_from_joint_rates
 
 R = 0.03
 
@@ -77,3 +77,29 @@ def test_measurement_blend_moves_a_fraction_toward_it():
     np.testing.assert_allclose(pin.log3(odo.pose_G.rotation), [0, 0, 0.1], atol=1e-12)
     odo.correct(measured, 1.0)
     assert np.allclose(odo.pose_G.homogeneous, measured.homogeneous)
+
+
+def test_the_orientation_uncertainty_grows_with_the_slip_the_joints_see():
+    """Two spin readings of one rotation that disagree: the uncertainty grows by it.
+
+    The estimate takes their mean; where they agree, the uncertainty grows by the drift only.
+    """
+    first = (np.eye(6)[:5], np.eye(6)[:5])  # five directions observed, R_Z not
+    J_spin = np.array([[0.0] * 5 + [1.0, 0.0], [0.0] * 5 + [0.0, 1.0]])  # two joints' spin
+    G_spin = np.array([[0.0] * 5 + [1.0], [0.0] * 5 + [1.0]])  # both read R_Z
+    odometry = Odometry(pin.SE3.Identity())
+    dt = 0.01
+    nu = odometry.integrate([(np.pad(first[0], ((0, 0), (0, 1))), first[1]), (J_spin, G_spin)],
+                            np.array([0, 0, 0, 0, 0, 0.3, 0.1]), dt)  # fmt: skip
+    assert nu[5] == pytest.approx(0.2)  # the mean of the two readings
+    slip = np.hypot(0.1, 0.1)  # |(0.3, 0.1) − (0.2, 0.2)|
+    expected = (slip + ORIENTATION_DRIFT * 0.2) * dt
+    assert odometry.orientation_uncertainty_rad == pytest.approx(expected)
+    odometry.integrate([(np.pad(first[0], ((0, 0), (0, 1))), first[1]), (J_spin, G_spin)],
+                       np.array([0, 0, 0, 0, 0, 0.2, 0.2]), dt)  # fmt: skip
+    expected += ORIENTATION_DRIFT * 0.2 * dt  # they agree: the drift only
+    assert odometry.orientation_uncertainty_rad == pytest.approx(expected)
+    odometry.correct(pin.SE3.Identity(), gain=0.25)  # a measured pose takes back its share
+    assert odometry.orientation_uncertainty_rad == pytest.approx(0.75 * expected)
+    odometry.reset(pin.SE3.Identity())
+    assert odometry.orientation_uncertainty_rad == 0.0

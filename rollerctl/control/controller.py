@@ -185,6 +185,11 @@ class Controller:
         return self.odometry.pose_G
 
     @property
+    def orientation_uncertainty_rad(self) -> float | None:
+        """How far the estimate's orientation may be off [rad] (None: it is not known)."""
+        return self.odometry.orientation_uncertainty_rad if self.orientation_known else None
+
+    @property
     def effort_limits(self) -> np.ndarray:
         """Effort limits of the command: the grip of the active and goal configurations.
 
