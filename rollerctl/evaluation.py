@@ -278,12 +278,14 @@ class CellResult:
     def short_unreported(self, bounds: Bounds = BOUNDS) -> bool:
         """Whether the motion fell short beyond ``said_short_pct`` with its axis never named.
 
-        The status names a short axis as "T_Z at 62 % (reason)" (issue 9, item 5); a cell
-        whose ground truth fell further short than that while it never did is a status that
-        hid a failure.
+        The status names a short axis as "T_Z at 62 % (reason)" (issue 9, item 5), or faults
+        (the rollers stopped, the reason given); a cell whose ground truth fell further short
+        while it did neither is a status that hid a failure.
         """
         if self.achieved_pct is None or self.achieved_pct >= 100.0 - bounds.said_short_pct:
             return False
+        if any(s.startswith("fault") for s in self.statuses):
+            return False  # a fault stops the rollers and says why
         motion = self.cell if self.kind == "motion" else TRANSITION_MOTION[self.cell[-3:]]
         axis = motion.split()[-1]  # "TZ+" of "HHx TZ+"
         name = f"{axis[0]}_{axis[1]}"  # status/controller's name of the axis: "T_Z"

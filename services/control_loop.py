@@ -472,6 +472,7 @@ class ControlLoop:
         """The measured joints of a complete, plausible state (None: rejected and counted)."""
         if state.name == _JOINT_NAME_LIST:  # the usual case: every joint, in order
             theta, theta_dot = np.array(state.position), np.array(state.velocity)
+            effort = np.array(state.effort)
         else:
             by_name = state.as_dict()
             missing = [n for n in JOINT_NAMES if n not in by_name]
@@ -481,6 +482,7 @@ class ControlLoop:
                 return None
             theta = np.array([by_name[n][0] for n in JOINT_NAMES])
             theta_dot = np.array([by_name[n][1] for n in JOINT_NAMES])
+            effort = np.array([by_name[n][2] for n in JOINT_NAMES])
         last = self._last_state
         if last is not None and received_s > last[1]:
             reach = self._velocity_limit * (JUMP_FACTOR * (received_s - last[1]) + JUMP_SLACK_S)
@@ -492,7 +494,7 @@ class ControlLoop:
                 return None
         if last is None or received_s > last[1]:
             self._last_state = (theta, received_s)
-        return MeasuredJoints(theta, theta_dot)
+        return MeasuredJoints(theta, theta_dot, effort)
 
     def _hold(self, reason: str) -> TickOutput:
         self.shaper.reset()

@@ -92,6 +92,9 @@ def test_a_shortfall_the_status_never_named_is_outside_the_bounds():
     switch.reported = ["R_Z (joint limit: roller_1)"]
     assert not switch.short_unreported()
     assert not CellResult(ball, "HHx TZ+", "motion", achieved_pct=91.0).short_unreported()
+    faulted = CellResult(ball, "HHx TZ+", "motion", achieved_pct=5.0)
+    faulted.statuses = ["fault: finger 1 lost the object", "solved"]
+    assert not faulted.short_unreported()  # the fault said it
 
 
 def test_the_estimate_states_the_orientation_error_it_cannot_see():

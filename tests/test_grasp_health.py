@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pybullet
 import pytest
 from rollerctl.sim.lockstep import Lockstep
 from rollerctl.sim.scene import ObjectSpec, Scene
+
+from rollerctl.control import DEFAULT_SETTINGS
 
 TICK_S = 0.002
 
@@ -173,3 +177,33 @@ def test_a_ball_taken_away_during_the_turn_is_found_within_0_2_s(source, goal):
     loop.run(np.zeros(6), 0.1)
     rollers = loop.scene.joint_state().velocity_rad_s[[2, 5, 8]]
     assert np.abs(rollers).max() < 0.1
+
+
+@pytest.mark.parametrize("effort_read", [True, False])
+def test_a_finger_that_holds_the_ball_on_its_target_has_not_lost_it(effort_read):
+    """HH× → HHH, then T_Z−, with a 50 g ball at μ 0.5: finger 3 holds it on its target.
+
+    Finger 3's seat pushes the light ball 0.9 mm until fingers 1 and 2 stop it; it then
+    stands on its target, no press left, its effort at 8–90 % of its limit. The press
+    alone reads that as lost (a false fault, the ball on all three rollers:
+    ``effort_read=False`` ignores the effort); the measured effort says the ball is there.
+    """
+    settings = DEFAULT_SETTINGS if effort_read else replace(
+        DEFAULT_SETTINGS, loaded_effort_fraction=(2.0, 2.0)
+    )  # fmt: skip
+    loop = Lockstep("HHx", mass_kg=0.05, friction=0.5, settings=settings)
+    loop.run(np.zeros(6), 0.2)
+    trace = loop.run(np.zeros(6), 0.01, mode="HHH")
+    while not loop.controller.settled and len(trace.status) < 1500:  # as evaluate's cell
+        trace.status += loop.run(np.zeros(6), 0.01).status
+    assert loop.controller.settled
+    z0 = loop.scene.object_state().position_m[2]
+    trace.status += loop.run(np.array([0, 0, -0.01, 0, 0, 0]), 1.0).status
+    touching = {c.finger for c in loop.scene.contacts() if c.distance_m < 1e-3}
+    assert touching == {1, 2, 3}  # the ball on every roller, whatever the controller says
+    faults = [s for s in trace.status if s.startswith("fault")]
+    if effort_read:
+        assert not faults, faults[0]
+        assert z0 - loop.scene.object_state().position_m[2] > 0.008  # lowered, 10 mm asked
+    else:
+        assert faults and "finger 3 lost the object" in faults[0]

@@ -291,7 +291,9 @@ class Controller:
         moved = self._joint_motion(theta, theta_dot, elapsed_s)
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
             self.odometry.integrate(self.last_problem.odometry_rows(), moved, elapsed_s)
-            health = self._judge_grasp(theta, theta_dot, elapsed_s, bool(twist_d.any()))
+            health = self._judge_grasp(
+                theta, theta_dot, joint_state.effort_nm, elapsed_s, bool(twist_d.any())
+            )
             if health.lost and self.fault is None:
                 self.fault = health.reason
         if self.fault is not None:
@@ -402,17 +404,24 @@ class Controller:
         return moved / elapsed_s
 
     def _judge_grasp(
-        self, theta: np.ndarray, theta_dot: np.ndarray, elapsed_s: float, moving: bool
+        self,
+        theta: np.ndarray,
+        theta_dot: np.ndarray,
+        effort_nm: np.ndarray | None,
+        elapsed_s: float,
+        moving: bool,
     ) -> GraspHealth:
         """The grasp's health from the last command, the measurement and the estimate.
 
-        ``moving``: a twist is commanded (a yielding finger's opposite may then push the
-        object along onto its own target).
+        ``effort_nm``: the measured efforts (None: not measured). ``moving``: a twist is
+        commanded (a yielding finger's opposite may then push the object along onto its own
+        target).
         """
         problem, command = self.last_problem, self.last_command
         press = np.full(3, np.nan)
         slip = np.full(3, np.nan)
         gap = np.full(3, np.nan)
+        loaded = np.zeros(3, dtype=bool)
         ctx = problem.context
         closing = problem.proximal_closing
         x = np.concatenate((theta_dot, self.odometry.twist))
@@ -421,6 +430,10 @@ class Controller:
             j = PROXIMAL_IDX[i - 1]
             if command is not None:
                 press[i - 1] = closing[i - 1] * (command.position_rad[j] - theta[j])
+                if effort_nm is not None:  # on its target, the object still against it
+                    low, high = self.settings.loaded_effort_fraction
+                    pushed = closing[i - 1] * effort_nm[j]
+                    loaded[i - 1] = low * command.effort[j] <= pushed < high * command.effort[j]
             if problem.layout.roles[i] in DRIVING:
                 slip[i - 1] = speed[k]
             if i in problem.layout.pressing:
@@ -439,7 +452,7 @@ class Controller:
         expected = self._expected_press if judged else np.zeros(3)
         # The opposite pairs of last tick's contacts, as the yielding policy found them.
         opposed = self.yielding.opposed
-        return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed, gap)
+        return self.grasp_monitor.update(press, expected, slip, elapsed_s, opposed, gap, loaded)
 
     def _follow_transition(self) -> None:
         """The layout of the transition's running stage; the centre hold restarts per stage."""

@@ -11,6 +11,14 @@
   on its target: that one then holds the position, stiffly, and the opposite one's press
   says the object is still between them (one side holds the position, the other the force,
   :mod:`rollerctl.control.yielding`). An object gone from between them lets both close.
+  Nor has a finger on its target whose measured effort pushes toward the object, unsaturated
+  (within ``loaded_effort_fraction`` of its limit): it holds the position against fingers
+  that press from elsewhere (HHH with a light ball at μ 0.5: finger 3's seat pushes the ball
+  0.9 mm, fingers 1 and 2 stop it, and finger 3 stands on its target at 60–90 % of its
+  limit, 8–25 % while the ball is lowered), while a finger that closed on nothing stands
+  there at −4 to −9 % (its links' weight opens it), and one that chases an object pushed away from
+  it lags its moving target at its limit (VVV's support under a 0.49 m/s T_Y). Without a
+  measured effort (a device that reports none) only the opposite pair tells.
   While a finger yields or a transition runs, no finger is judged: the yielding one has no
   press to lose, the opposite one pushes the object along and may run onto its own target
   while still on it, and turning pivots make the targets lead or lag.
@@ -86,6 +94,7 @@ class GraspMonitor:
         elapsed_s: float,
         opposed: np.ndarray | None = None,
         gap_m: np.ndarray | None = None,
+        loaded: np.ndarray | None = None,
     ) -> GraspHealth:
         """This tick's health.
 
@@ -99,6 +108,8 @@ class GraspMonitor:
                 (None: no pair does).
             gap_m: per finger (3), a pressing finger's contact gap at the estimate [m]
                 (NaN: not pressing; None: none known).
+            loaded: per finger (3), whether its measured effort pushes toward the object
+                (None: not measured).
         """
         s = self.settings
         judged = expected_press_rad > 0.25 * s.preload_rad
@@ -106,6 +117,8 @@ class GraspMonitor:
         if opposed is not None:  # a finger on its target, the object against an opposite one
             blocked = judged & ~low
             low &= ~(opposed & blocked[None, :]).any(axis=1)
+        if loaded is not None:
+            low &= ~loaded
         self._low_s = np.where(low, self._low_s + elapsed_s, 0.0)
         inside = np.zeros(len(FINGERS), dtype=bool) if gap_m is None else gap_m < -s.compression_m
         self._through_s = np.where(inside, self._through_s + elapsed_s, 0.0)

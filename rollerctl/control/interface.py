@@ -15,10 +15,13 @@ __all__ = ["Command", "ControllerState", "JointState", "Target"]
 
 @dataclass
 class JointState:
-    """Measured joint angles and rates, JOINT_NAMES order (roller angle as a plain angle)."""
+    """Measured joint angles, rates and efforts, JOINT_NAMES order (roller: a plain angle)."""
 
     position_rad: np.ndarray  # (9,)
     velocity_rad_s: np.ndarray  # (9,) over the last period
+    #: (9,) measured efforts [N·m] (a proximal's current as torque; 0 where a device does
+    #: not measure it); None: not measured at all.
+    effort_nm: np.ndarray | None = None
 
 
 @dataclass

@@ -104,9 +104,12 @@ class ControllerSettings:
     seat_time_s: float = 0.04
     seat_timeout_s: float = 0.5
     #: Grasp health (rollerctl.control.grasp_health): a pressing finger whose press stays
-    #: below this fraction of its commanded press for loss_time_s has lost the object; a
-    #: contact whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.
+    #: below this fraction of its commanded press for loss_time_s has lost the object,
+    #: unless its measured effort toward the object lies within loaded_effort_fraction of
+    #: its limit (on its target and not saturated: the object still against it); a contact
+    #: whose no-slip residual exceeds slip_speed_m_s for slip_time_s slips.
     loss_press_fraction: float = 0.25
+    loaded_effort_fraction: tuple[float, float] = (0.05, 0.98)
     loss_time_s: float = 0.06
     slip_speed_m_s: float = 0.005
     slip_time_s: float = 0.05
