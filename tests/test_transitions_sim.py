@@ -29,7 +29,8 @@ def test_the_switch_finishes_keeps_the_ball_and_the_goal_moves_it(cell):
 
 
 @pytest.mark.parametrize(
-    ("cell", "planned_mm"), [("HHx>VVx", 18.6), ("HHx>PPx", 18.6), ("VVH>HHx", 6.0)]
+    ("cell", "planned_mm"),
+    [("HHx>VVx", 18.6), ("HHx>PPx", 18.6), ("VVH>HHx", 6.0), ("VVH>VVx", 5.5)],
 )
 def test_a_turn_first_brings_the_centre_onto_the_pivot_axes(cell, planned_mm):
     """The centre goes where VV× holds it (18.6 mm below HH×, 6 mm from VVH's), within 3 mm."""
@@ -69,6 +70,21 @@ def test_a_joining_finger_waits_for_the_turn_and_the_estimate_follows_it(radius_
     assert r.ran and not r.dropped and r.held, r
     assert r.transition_s is not None and r.transition_s <= BOUNDS.transition_s, r
     assert r.orientation_error_deg < BOUNDS.orientation_deg, r
+
+
+@pytest.mark.parametrize(("radius_m", "friction"), [(0.03, 1.0), (0.045, 0.5)])
+def test_finger_3_lets_go_of_two_v_rollers_only_over_them(radius_m, friction):
+    """VVH → VV× with a 200 g ball: centred onto fingers 1 and 2's plane before finger 3 opens.
+
+    Let go where VVH holds it (toward finger 3), the ball tipped 34° about the line
+    between the two contacts and sank 2.6 mm, the estimate seeing nothing (30 mm, μ 1.0);
+    at 45 mm it fell.
+    """
+    r = run_cell(Ball(radius_m, 0.2, friction), parse_transition("VVH>VVx"))
+    assert r.held and not r.dropped, r
+    assert r.position_error_mm < 1.0, r
+    assert r.orientation_error_deg <= max(BOUNDS.orientation_deg, r.orientation_uncertainty_deg)
+    assert r.centre_move_mm < BOUNDS.centre_move_mm, r
 
 
 def test_a_heavy_ball_keeps_the_switch_s_grip_into_the_goal():

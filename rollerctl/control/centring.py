@@ -12,7 +12,9 @@ on both pivot axes at the ball's radius), then turns the pivots. (From VVH, 6 mm
 axis, VVH → HH× moved the centre 8 mm.)
 
 With finger 3 on the object at both ends (HHH → VVV, HHH → VVH) the centre stays: lowering
-the ball in HHH takes it off finger 3's roller.
+the ball in HHH takes it off finger 3's roller. When finger 3 lets go of two V rollers
+(VVH → VV×) the same stage first brings the centre onto their plane, VV×'s nominal centre:
+two contacts hold a ball only with its centre above or below the line between them.
 
 The same motion closes a transition into VVH ("settle"): VVH holds the ball off the X axis
 toward finger 3 (Fig. 5), and a switch from a grasp on the axis (VVV, VV×, PP×) leaves it
@@ -52,11 +54,16 @@ def needs_centring(source: str, goal: str) -> bool:
 
     Fingers 1 and 2 turn (their rollers change between V, H and P) and finger 3 is off the
     object at one end. From VV×, VVV or PP× the centre is already there and the stage ends
-    at once; from HH×, HHH and VVH (6 mm off the X axis) it moves.
+    at once; from HH×, HHH and VVH (6 mm off the X axis) it moves. Or finger 3 lets go of
+    two V rollers (VVH → VV×): those two contacts hold the ball only with its centre on
+    their plane, VV×'s nominal centre, and VVH holds it 5.5 mm toward finger 3 (R 30 mm):
+    a 200 g ball let go there tipped 34° about the line between them and sank 2.6 mm,
+    unseen (μ 1.0), or fell (R 45 mm).
     """
     src, dst = configuration(source).roles, configuration(goal).roles
     turning = all(src[i] != dst[i] for i in (1, 2))
-    return turning and (src[3] is None or dst[3] is None)
+    releasing_v = src[3] is not None and dst[3] is None and src[1] == src[2] == dst[1] == "V"
+    return (turning and (src[3] is None or dst[3] is None)) or releasing_v
 
 
 #: Goals whose nominal centre a transition ends at (the "settle" stage), and why.
