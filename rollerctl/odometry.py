@@ -14,11 +14,13 @@ only grow between measurements. :attr:`Odometry.orientation_uncertainty_rad` say
 much it may have. It grows, per tick, by what the last tier of rows (the spin of contacts
 whose spin may slip) says and the twist does not explain,
 
-    dσ = (‖J θ̇ − Gᵀ ν‖_last tier + DRIFT · ‖ω‖) dt,
+    dσ = (‖J θ̇ − Gᵀ ν‖_last tier + drift · ‖ω‖) dt,
 
 a torsional slip the joints see: two such contacts that disagree leave the rotation they
 alone observe (about the line through two point contacts) anywhere between their readings.
-``DRIFT`` covers the model's error where nothing slips (the contact geometry, compliance).
+``drift`` covers what the rows cannot see: the model's error where nothing slips
+(:data:`ORIENTATION_DRIFT`: the contact geometry, compliance) and, while fingers 1 and 2
+turn in a transition, a torsional slip both contacts share (:data:`TURN_DRIFT`).
 A measured pose takes back its gain's share of it; a reset to a known pose clears it.
 """
 
@@ -32,11 +34,24 @@ from scipy.linalg.lapack import dpotrf, dpotrs
 
 from rollerctl.linalg import symmetric_eigen
 
-__all__ = ["ORIENTATION_DRIFT", "Odometry", "Rows", "integrate_pose", "twist_from_joint_rates"]
+__all__ = [
+    "ORIENTATION_DRIFT",
+    "TURN_DRIFT",
+    "Odometry",
+    "Rows",
+    "integrate_pose",
+    "twist_from_joint_rates",
+]
 
 #: Orientation error the estimate may gather where nothing slips [rad per rad turned]: the
 #: three-ball matrix's transitions and motions err by at most 0.5 % of their turn there.
 ORIENTATION_DRIFT = 0.01
+#: ... while fingers 1 and 2 turn: the ball turns with the pivots' spin, passed on by the
+#: contacts' torsional friction, which a heavy ball or a low friction makes slip at both
+#: contacts alike, unseen by their rows: the default grid's switches err by up to 7.3 %
+#: of their turn (HHH → VV× with a 200 g ball of 30 mm at μ 1.0: the ball turned 96.5°,
+#: the estimate 89.9°).
+TURN_DRIFT = 0.08
 
 
 #: Rows ``J θ̇ = Gᵀ ν`` of one tier of evidence: (J (m × 9), Gᵀ (m × 6)).
@@ -93,8 +108,17 @@ class Odometry:
         self.twist = np.zeros(6)
         self.orientation_uncertainty_rad = 0.0
 
-    def integrate(self, tiers: Sequence[Rows], theta_dot: np.ndarray, dt: float) -> np.ndarray:
-        """Advance the estimate by the twist the joint rates imply over ``dt``; returns ν."""
+    def integrate(
+        self,
+        tiers: Sequence[Rows],
+        theta_dot: np.ndarray,
+        dt: float,
+        drift: float = ORIENTATION_DRIFT,
+    ) -> np.ndarray:
+        """Advance the estimate by the twist the joint rates imply over ``dt``; returns ν.
+
+        ``drift``: the orientation error per radian turned that no row shows (the docstring).
+        """
         nu = twist_from_joint_rates(tiers, theta_dot)
         self.twist = nu
         self.pose_G = integrate_pose(self.pose_G, nu, dt)
@@ -102,9 +126,7 @@ class Odometry:
         if tiers and len(tiers[-1][0]):
             J, G_T = tiers[-1]
             slip = float(np.linalg.norm(J @ theta_dot - G_T @ nu))
-        self.orientation_uncertainty_rad += (
-            slip + ORIENTATION_DRIFT * float(np.linalg.norm(nu[3:]))
-        ) * dt
+        self.orientation_uncertainty_rad += (slip + drift * float(np.linalg.norm(nu[3:]))) * dt
         return nu
 
     def correct(self, measured_pose_G: pin.SE3, gain: float) -> None:

@@ -13,6 +13,7 @@ from rollerctl.evaluation import (
     CellResult,
     all_transitions,
     parse_motion,
+    parse_transition,
     run_cell,
     run_matrix,
     table_ii_motions,
@@ -110,6 +111,18 @@ def test_the_estimate_states_the_orientation_error_it_cannot_see():
     assert "(stated ±" in "; ".join(tipped.outside())
     nominal = run_cell(Ball(0.03, 0.05, 0.8), parse_motion("VVV:RZ+"))
     assert nominal.orientation_error_deg < nominal.orientation_uncertainty_deg < 1.0
+
+
+def test_the_estimate_states_what_a_heavy_ball_s_turn_may_slip():
+    """VV× → HH× with a 200 g ball of 45 mm: the contacts' torsion slips alike, unseen.
+
+    The estimate's turn is off by more than 2° and its rows disagree on nothing; the turn's
+    drift (odometry.TURN_DRIFT) states it.
+    """
+    r = run_cell(Ball(0.045, 0.2, 1.0), parse_transition("VVx>HHx"))
+    assert r.orientation_error_deg > BOUNDS.orientation_deg
+    assert r.orientation_uncertainty_deg >= r.orientation_error_deg
+    assert not r.beyond_stated
 
 
 def test_workers_give_the_figures_of_one_process():

@@ -40,7 +40,7 @@ from rollerctl.exceptions import ContactError
 from rollerctl.grasp_force import grip_table
 from rollerctl.linalg import clamp
 from rollerctl.model import PROXIMAL_IDX, HandModel, RollerKinematics
-from rollerctl.odometry import Odometry
+from rollerctl.odometry import ORIENTATION_DRIFT, TURN_DRIFT, Odometry
 from rollerctl.params import NOMINAL_SPHERE
 
 __all__ = ["PHASES", "Controller"]
@@ -290,7 +290,8 @@ class Controller:
         health = None
         moved = self._joint_motion(theta, theta_dot, elapsed_s)
         if self.last_problem is not None:  # the estimate, with last tick's no-slip rows
-            self.odometry.integrate(self.last_problem.odometry_rows(), moved, elapsed_s)
+            drift = TURN_DRIFT if self.transition.turning_fingers_1_2 else ORIENTATION_DRIFT
+            self.odometry.integrate(self.last_problem.odometry_rows(), moved, elapsed_s, drift)
             health = self._judge_grasp(
                 theta, theta_dot, joint_state.effort_nm, elapsed_s, bool(twist_d.any())
             )
