@@ -93,6 +93,8 @@ def test_a_removed_object_is_reported_within_0_2_s_and_the_rollers_stop():
     loop.run(np.array([0, 0, 0, 0, 0, 0.5]), 0.1)  # commands keep coming: still held
     rollers = loop.scene.joint_state().velocity_rad_s[[2, 5, 8]]
     assert np.abs(rollers).max() < 0.1
+    assert not loop.controller.orientation_known  # no longer claimed, nor bounded
+    assert loop.controller.orientation_uncertainty_rad is None
 
 
 def test_an_object_pushed_out_is_reported_before_it_leaves(unshaped):

@@ -297,6 +297,7 @@ class Controller:
             )
             if health.lost and self.fault is None:
                 self.fault = health.reason
+                self.orientation_known = False  # whatever the object did, unseen
         if self.fault is not None:
             self.centre_hold.reset()
             if self.hold is not None:
