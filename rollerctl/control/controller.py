@@ -140,7 +140,7 @@ class Controller:
         )
         #: Holds the centre where a turn of fingers 1 and 2 started (no band: the turn's).
         self.turn_hold = CentreHold(
-            settings.turn_hold_gain_1_s, math.inf, settings.centring_speed_m_s
+            settings.turn_hold_gain_1_s, math.inf, settings.turn_hold_speed_m_s
         )
         self._layouts: dict[tuple[str, str], Layout] = {}
         self.last_problem: QPProblem | None = None

@@ -83,16 +83,17 @@ class ControllerSettings:
     #: Centring before a turn (rollerctl.control.centring): the centre approaches the
     #: point on fingers 1 and 2's pivot axes with this gain [1/s], within the speed [m/s],
     #: until within the tolerance [m]; the pivots turn after the timeout [s] anyway.
-    centring_gain_1_s: float = 5.0
-    centring_speed_m_s: float = 0.02
+    centring_gain_1_s: float = 8.0
+    centring_speed_m_s: float = 0.03
     centring_tolerance_m: float = 5e-4
     centring_timeout_s: float = 2.0
     #: While fingers 1 and 2 turn (a V/P ↔ H switch) the centre is held where the turn
-    #: started, with this gain [1/s] within the centring speed, its linear twist weighted
+    #: started, with this gain [1/s] within this speed [m/s], its linear twist weighted
     #: this many times the rotation's: under no-slip the turn rolls the object about the
     #: line through their contacts, which misses the centre (docs/controller.md,
     #: "Configuration transitions"); a gain of 0 disables it.
     turn_hold_gain_1_s: float = 5.0
+    turn_hold_speed_m_s: float = 0.02
     turn_hold_weight: float = 100.0
     #: A transition's joining fingers are seated when their proximals have moved slower
     #: than the speed [rad/s] for the time [s], pressing (the switch is done then, or
