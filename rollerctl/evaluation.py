@@ -286,8 +286,10 @@ class CellResult:
             return False
         if any(s.startswith("fault") for s in self.statuses):
             return False  # a fault stops the rollers and says why
-        motion = self.cell if self.kind == "motion" else TRANSITION_MOTION[self.cell[-3:]]
-        axis = motion.split()[-1]  # "TZ+" of "HHx TZ+"
+        if self.kind == "motion":
+            axis = self.cell.split()[1][:2]  # "TZ" of "HHx TZ+"
+        else:
+            axis = parse_transition(self.cell).motion.axis
         name = f"{axis[0]}_{axis[1]}"  # status/controller's name of the axis: "T_Z"
         return not any(name in said for said in self.reported)
 

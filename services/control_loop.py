@@ -411,20 +411,21 @@ class ControlLoop:
             out = self._hold(
                 diag.status if diag.status.startswith("fault") else f"qp {diag.status}"
             )
-            return TickOutput(
-                out.command,
-                diag,
-                measured is not None,
-                ctl.orientation_known,
-                ctl.orientation_uncertainty_rad,
-            )
+            return self._estimated(out.command, diag, measured is not None)
         cmd = self._message(command)
         self._last_good = cmd
         s.ticks += 1
         s.detail = "running"
         s.record_tick_us((time.perf_counter() - t0) * 1e6)
+        return self._estimated(cmd, diag, measured is not None)
+
+    def _estimated(
+        self, command: JointCommand | None, diag: Diagnostics, measured: bool
+    ) -> TickOutput:
+        """A controller tick's output, with what its estimate knows of the orientation."""
+        ctl = self.controller
         return TickOutput(
-            cmd, diag, measured is not None, ctl.orientation_known, ctl.orientation_uncertainty_rad
+            command, diag, measured, ctl.orientation_known, ctl.orientation_uncertainty_rad
         )
 
     def _lifecycle_tick(
